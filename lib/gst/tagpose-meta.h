@@ -1,0 +1,111 @@
+/* tagpose-meta.h — the GstMeta types tagpose's elements attach to video buffers.
+ *
+ * Library: libtagpose-meta (pkg-config tagpose-meta-1.0). Applications read these metas from an
+ * appsink or pad probe with gst_buffer_get_tagpose_detection_meta() / _pose_meta().
+ * Pixel coordinates use OpenCV's convention (centre of the top-left pixel at (0, 0)).
+ * Poses are of the array in the camera (X_cam = R·X_arr + t), lengths in LUT units (mm by default).
+ */
+#pragma once
+
+#include <gst/gst.h>
+#include <tagpose/tp-pose.h>
+
+G_BEGIN_DECLS
+
+/* ---- Detection meta (attached by apriltagdetect) ---- */
+
+/* One detected tag. Plain value type. */
+typedef struct {
+  gint id;                  /* tag id within the family */
+  gint hamming;             /* corrected bit errors */
+  gfloat decision_margin;   /* libapriltag's decision margin */
+  gdouble center[2];        /* tag centre, px */
+  gdouble corners[4][2];    /* corners in libapriltag order, px */
+} TagposeTag;
+
+typedef struct {
+  GstMeta meta;
+  GQuark family;            /* libapriltag family name, e.g. "tag36h11" */
+  guint width, height;      /* size of the image the coordinates refer to, px */
+  guint n_tags;             /* number of entries in @tags */
+  TagposeTag *tags;         /* owned by the meta */
+  guint n_border_dropped;   /* detections dropped because they touched the image border */
+} TagposeDetectionMeta;
+
+GType tagpose_detection_meta_api_get_type (void);
+#define TAGPOSE_DETECTION_META_API_TYPE (tagpose_detection_meta_api_get_type ())
+const GstMetaInfo *tagpose_detection_meta_get_info (void);
+#define TAGPOSE_DETECTION_META_INFO (tagpose_detection_meta_get_info ())
+
+/* Adds a detection meta holding a copy of @tags (@n entries, may be 0). Returns the meta, owned
+ * by @buffer. The buffer must be writable. */
+TagposeDetectionMeta *gst_buffer_add_tagpose_detection_meta (GstBuffer *buffer,
+    const gchar *family, guint width, guint height, const TagposeTag *tags, guint n);
+
+/* Set in the meta's flags when detection failed on this frame (the meta then holds no tags). */
+#define TAGPOSE_DETECTION_META_FLAG_FAILED ((GstMetaFlags) GST_META_FLAG_LAST)
+
+/* The detection meta of @buffer, or NULL. Borrowed. */
+#define gst_buffer_get_tagpose_detection_meta(b) \
+  ((TagposeDetectionMeta *) gst_buffer_get_meta ((b), TAGPOSE_DETECTION_META_API_TYPE))
+
+/* ---- Pose meta (attached by pnp, completed by madfuse) ---- */
+
+/* The array pose one tag implies (per-tag mode). Plain value type. */
+typedef struct {
+  gint tag_id;              /* tag id */
+  TpPose array_in_camera;   /* array pose implied by this tag, LUT units */
+  gdouble rms_px;           /* reprojection RMS of its corners, px */
+  gdouble ambiguity;        /* err(best)/err(second) for two-solution solvers, else 0 */
+  gdouble center[2];        /* detected tag centre, px */
+  gdouble weight;           /* LUT weight */
+  gboolean inlier;          /* TRUE until madfuse rejects it */
+} TagposeTagPose;
+
+typedef enum {
+  TAGPOSE_POSE_MODE_PER_TAG = 0,
+  TAGPOSE_POSE_MODE_JOINT = 1,
+} TagposePoseMode;
+
+typedef struct {
+  GstMeta meta;
+  GQuark solver;             /* solver name, e.g. "sqpnp" */
+  TagposePoseMode mode;      /* per-tag or joint */
+  gdouble unit_in_mm;        /* millimetres per LUT unit */
+  guint n_unknown;           /* detected tags whose id is not in the LUT (ignored) */
+  guint n_failed;            /* known tags whose solve failed */
+
+  guint n_tag_poses;         /* per-tag mode: entries in @tag_poses */
+  TagposeTagPose *tag_poses; /* owned by the meta */
+
+  gboolean joint_valid;      /* joint mode: TRUE when @joint holds a pose */
+  TpPose joint;              /* joint pose of the array in the camera */
+  gdouble joint_rms_px;      /* its reprojection RMS, px */
+  guint joint_n_used;        /* tags in the joint solve */
+  guint joint_n_rejected;    /* tags rejected by residual */
+
+  gboolean fused_done;       /* TRUE once madfuse has processed this meta */
+  gboolean fused_valid;      /* set by madfuse: TRUE when @fused holds the platform pose */
+  TpPose fused;              /* fused (and moving-averaged) pose of the array in the camera */
+  gdouble fused_rms_px;      /* mean reprojection RMS of the tags used, px */
+  guint fused_n_used;        /* tags used */
+  guint fused_n_rejected;    /* tags rejected as outliers */
+} TagposePoseMeta;
+
+GType tagpose_pose_meta_api_get_type (void);
+#define TAGPOSE_POSE_META_API_TYPE (tagpose_pose_meta_api_get_type ())
+const GstMetaInfo *tagpose_pose_meta_get_info (void);
+#define TAGPOSE_POSE_META_INFO (tagpose_pose_meta_get_info ())
+
+/* Adds an empty pose meta (no poses, all counts 0). Owned by @buffer; must be writable. */
+TagposePoseMeta *gst_buffer_add_tagpose_pose_meta (GstBuffer *buffer, const gchar *solver,
+    TagposePoseMode mode, gdouble unit_in_mm);
+
+/* Replaces the per-tag poses with a copy of @poses (@n entries). */
+void tagpose_pose_meta_set_tag_poses (TagposePoseMeta *meta, const TagposeTagPose *poses, guint n);
+
+/* The pose meta of @buffer, or NULL. Borrowed. */
+#define gst_buffer_get_tagpose_pose_meta(b) \
+  ((TagposePoseMeta *) gst_buffer_get_meta ((b), TAGPOSE_POSE_META_API_TYPE))
+
+G_END_DECLS

@@ -1,0 +1,69 @@
+/* tp-detect.h — AprilTag detection over libapriltag.
+ *
+ * Detects on a borrowed 8-bit plane without copying it (except with quad_sigma set and
+ * quad_decimate 1, where libapriltag would filter the frame in place: it then works on a private
+ * copy and gives the same detections). Corners, centre and homography are
+ * returned in OpenCV's pixel convention (libapriltag's coordinates minus 0.5 px). Corner order
+ * is libapriltag's: in the tag frame (x right, y down on the printed tag, z into the tag)
+ * corner 0 = (-s/2, +s/2), 1 = (+s/2, +s/2), 2 = (+s/2, -s/2), 3 = (-s/2, -s/2).
+ */
+#pragma once
+
+#include <glib.h>
+
+G_BEGIN_DECLS
+
+/* Detector settings. Plain value type; @family points to a static or caller-owned string. */
+typedef struct {
+  const char *family;        /* libapriltag family name, e.g. "tag36h11" */
+  double quad_decimate;      /* QD: decimation of the quad search, >= 1 */
+  int nthreads;              /* NT: worker threads, >= 1 */
+  double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
+  gboolean refine_edges;     /* snap quad edges to strong gradients */
+  double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
+  int max_hamming;           /* corrected bit errors accepted, 0..3 (libapriltag's bits_corrected) */
+  double min_margin;         /* detections below this decision margin are dropped */
+  double border_px;          /* detections with a corner closer than this to the image edge are
+                                dropped: libapriltag fits cut tags to the image edge (px, OpenCV) */
+} TpDetectorParams;
+
+/* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
+ * max hamming 2, min margin 0, border 4 px. */
+void tp_detector_params_init (TpDetectorParams *p);
+
+/* One detected tag. Plain value type. Pixel coordinates in OpenCV convention. */
+typedef struct {
+  int id;                 /* tag id within the family */
+  int hamming;            /* corrected bit errors */
+  float decision_margin;  /* libapriltag's decision margin (higher is better) */
+  double center[2];       /* tag centre, px */
+  double corners[4][2];   /* corners in libapriltag order, px */
+  double H[9];            /* homography from tag square [-1,1]^2 to pixels, row-major */
+} TpDetection;
+
+typedef struct _TpDetector TpDetector;
+
+/* Names of all families libapriltag ships, NULL-terminated, static. */
+const char *const *tp_detector_family_names (void);
+
+/* Creates a detector; fails with an error naming the family if it is unknown.
+ * Free with tp_detector_free(). */
+TpDetector *tp_detector_new (const TpDetectorParams *params, GError **error);
+
+/* Applies new settings; the family is rebuilt only if it changed. On error the detector
+ * keeps its previous settings. */
+gboolean tp_detector_set_params (TpDetector *det, const TpDetectorParams *params, GError **error);
+
+/* Current settings (the family string is owned by the detector). */
+const TpDetectorParams *tp_detector_get_params (const TpDetector *det);
+
+/* Detects tags in a borrowed 8-bit plane. @out (a GArray of TpDetection, caller-owned) is
+ * cleared then filled. @n_border_dropped, if not NULL, receives the count dropped at the image
+ * border. Images smaller than 8×8 px or with stride < width fail with an error. Not thread-safe
+ * per detector. */
+gboolean tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
+    int stride, GArray *out, int *n_border_dropped, GError **error);
+
+void tp_detector_free (TpDetector *det);
+
+G_END_DECLS

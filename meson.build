@@ -1,0 +1,53 @@
+project('tagpose', ['c', 'cpp'],
+  version : '0.1.0',
+  license : 'LGPL-2.1-or-later',
+  meson_version : '>= 1.0',
+  default_options : [
+    'c_std=gnu11',
+    'cpp_std=c++17',
+    'warning_level=2',
+    'buildtype=debugoptimized',
+  ])
+
+fs = import('fs')
+pkg = import('pkgconfig')
+
+cc = meson.get_compiler('c')
+add_project_arguments(
+  cc.get_supported_arguments(['-Wno-unused-parameter', '-Wno-missing-field-initializers',
+                              '-Werror=implicit-function-declaration', '-Wshadow=local']),
+  language : 'c')
+add_project_arguments('-Wno-unused-parameter', language : 'cpp')
+
+m_dep = cc.find_library('m', required : true)
+glib_dep = dependency('glib-2.0', version : '>= 2.74')
+gobject_dep = dependency('gobject-2.0')
+apriltag_dep = dependency('apriltag', version : '>= 3.1')
+opencv_dep = dependency('opencv4', version : '>= 4.5')
+png_dep = dependency('libpng')
+threads_dep = dependency('threads')
+
+gst_dep = dependency('gstreamer-1.0', version : '>= 1.20')
+gst_base_dep = dependency('gstreamer-base-1.0')
+gst_video_dep = dependency('gstreamer-video-1.0')
+gst_check_dep = dependency('gstreamer-check-1.0', required : get_option('tests'))
+cmocka_dep = dependency('cmocka', required : get_option('tests'))
+
+datadir = meson.project_source_root() / 'data'
+
+subdir('lib')
+subdir('lib/gst')
+subdir('plugins')
+subdir('tools')
+if get_option('tests').allowed()
+  subdir('tests')
+endif
+
+# `meson devenv -C build` gets the uninstalled plugin and a private registry, so
+# `gst-inspect-1.0 apriltagdetect` works without installing; the tests use the same variables.
+devenv = environment()
+devenv.prepend('GST_PLUGIN_PATH', meson.project_build_root() / 'plugins')
+devenv.set('GST_REGISTRY', meson.project_build_root() / 'registry.bin')
+devenv.set('TAGPOSE_DATA_DIR', datadir)
+devenv.prepend('PATH', meson.project_build_root() / 'tools')
+meson.add_devenv(devenv)

@@ -1,0 +1,461 @@
+/* gstapriltagdetect.c — apriltagdetect: detects AprilTags, attaches a TagposeDetectionMeta.
+ *
+ * A thin wrapper over tp_detector_detect(). The frame's 8-bit luma plane is handed to the
+ * detector where it lies in the mapped buffer, never copied; the element is in passthrough so
+ * that the frame is only mapped for reading.
+ */
+/**
+ * SECTION:element-apriltagdetect
+ * @title: apriltagdetect
+ *
+ * Detects the AprilTags of one family in each video frame and attaches a
+ * #TagposeDetectionMeta to every buffer: the tags' ids and corners in pixels (OpenCV
+ * convention, centre of the top-left pixel at (0, 0)). A frame without tags gets an empty meta;
+ * a frame on which detection failed gets an empty meta flagged
+ * TAGPOSE_DETECTION_META_FLAG_FAILED and the element posts a warning. All properties may be
+ * changed while playing; they take effect at the next frame.
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 v4l2src ! videoconvert ! video/x-raw,format=GRAY8 ! \
+ *     apriltagdetect family=tag36h11 quad-decimate=1 ! fakesink
+ * ]|
+ */
+#ifdef HAVE_CONFIG_H
+#include "config.h"
+#endif
+
+#include "gstapriltagdetect.h"
+#include "gsttagposeelements.h"
+
+#include <string.h>
+#include <gst/video/video.h>
+#include <tagpose/tagpose.h>
+#include <tagpose-meta.h>
+
+GST_DEBUG_CATEGORY_STATIC (gst_tagpose_apriltag_detect_debug);
+#define GST_CAT_DEFAULT gst_tagpose_apriltag_detect_debug
+
+enum
+{
+  PROP_0,
+  PROP_FAMILY,
+  PROP_QUAD_DECIMATE,
+  PROP_NTHREADS,
+  PROP_QUAD_SIGMA,
+  PROP_REFINE_EDGES,
+  PROP_DECODE_SHARPENING,
+  PROP_MAX_HAMMING,
+  PROP_MIN_MARGIN,
+  PROP_BORDER_PX,
+};
+
+#define MAX_NTHREADS 256
+
+/* Formats whose luma is a full-resolution 8-bit plane 0, detected in place. Formats without
+ * one (GRAY16_LE, packed YUY2/UYVY) need a case in luma_plane() that extracts it. */
+#define DETECT_FORMATS "{ GRAY8, I420, YV12, NV12, NV21, Y42B, Y444 }"
+
+struct _GstTagposeApriltagDetect
+{
+  GstVideoFilter parent;
+
+  /* Protected by the object lock: the properties, handed to the detector at the next frame
+   * when @settings_changed. @settings.family is a static string of libtagpose. */
+  TpDetectorParams settings;
+  gboolean settings_changed;
+
+  /* Streaming thread only (created in start(), freed in stop()). */
+  TpDetector *detector;
+  GArray *detections;           /* TpDetection scratch */
+  GArray *tags;                 /* TagposeTag scratch */
+  gboolean failing;             /* the previous frame's detection failed (warn once per run) */
+};
+
+G_DEFINE_TYPE (GstTagposeApriltagDetect, gst_tagpose_apriltag_detect,
+    GST_TYPE_VIDEO_FILTER);
+GST_ELEMENT_REGISTER_DEFINE (apriltagdetect, "apriltagdetect", GST_RANK_NONE,
+    GST_TYPE_TAGPOSE_APRILTAG_DETECT);
+
+static GstStaticPadTemplate sink_template = GST_STATIC_PAD_TEMPLATE ("sink",
+    GST_PAD_SINK, GST_PAD_ALWAYS,
+    GST_STATIC_CAPS (GST_VIDEO_CAPS_MAKE (DETECT_FORMATS)));
+static GstStaticPadTemplate src_template = GST_STATIC_PAD_TEMPLATE ("src",
+    GST_PAD_SRC, GST_PAD_ALWAYS,
+    GST_STATIC_CAPS (GST_VIDEO_CAPS_MAKE (DETECT_FORMATS)));
+
+/* ---- The family enum, built from the library's list so that the two cannot drift ---- */
+
+GType
+gst_tagpose_apriltag_family_get_type (void)
+{
+  static GType type = 0;
+
+  if (g_once_init_enter (&type)) {
+    const char *const *names = tp_detector_family_names ();
+    guint n = g_strv_length ((gchar **) names);
+    /* Registered once for the life of the process, as GLib requires of enum tables. */
+    GEnumValue *values = g_new0 (GEnumValue, n + 1);
+
+    for (guint i = 0; i < n; i++) {
+      values[i].value = i;
+      values[i].value_name = g_intern_string (names[i]);
+      values[i].value_nick = g_intern_string (names[i]);
+    }
+    g_once_init_leave (&type,
+        g_enum_register_static ("GstTagposeApriltagFamily", values));
+  }
+  return type;
+}
+
+/* Index of @family in tp_detector_family_names(), or -1. */
+static gint
+family_index (const char *family)
+{
+  const char *const *names = tp_detector_family_names ();
+
+  for (gint i = 0; names[i] != NULL; i++)
+    if (strcmp (names[i], family) == 0)
+      return i;
+  return -1;
+}
+
+/* ---- Properties ---- */
+
+static void
+gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
+    const GValue * value, GParamSpec * pspec)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (object);
+  TpDetectorParams *s = &self->settings;
+
+  GST_OBJECT_LOCK (self);
+  switch (prop_id) {
+    case PROP_FAMILY:
+      s->family = tp_detector_family_names ()[g_value_get_enum (value)];
+      break;
+    case PROP_QUAD_DECIMATE:
+      s->quad_decimate = g_value_get_float (value);
+      break;
+    case PROP_NTHREADS:
+      s->nthreads = g_value_get_int (value);
+      break;
+    case PROP_QUAD_SIGMA:
+      s->quad_sigma = g_value_get_float (value);
+      break;
+    case PROP_REFINE_EDGES:
+      s->refine_edges = g_value_get_boolean (value);
+      break;
+    case PROP_DECODE_SHARPENING:
+      s->decode_sharpening = g_value_get_double (value);
+      break;
+    case PROP_MAX_HAMMING:
+      s->max_hamming = g_value_get_int (value);
+      break;
+    case PROP_MIN_MARGIN:
+      s->min_margin = g_value_get_float (value);
+      break;
+    case PROP_BORDER_PX:
+      s->border_px = g_value_get_double (value);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      GST_OBJECT_UNLOCK (self);
+      return;
+  }
+  self->settings_changed = TRUE;
+  GST_OBJECT_UNLOCK (self);
+}
+
+static void
+gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
+    GValue * value, GParamSpec * pspec)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (object);
+  const TpDetectorParams *s = &self->settings;
+
+  GST_OBJECT_LOCK (self);
+  switch (prop_id) {
+    case PROP_FAMILY:
+      g_value_set_enum (value, family_index (s->family));
+      break;
+    case PROP_QUAD_DECIMATE:
+      g_value_set_float (value, s->quad_decimate);
+      break;
+    case PROP_NTHREADS:
+      g_value_set_int (value, s->nthreads);
+      break;
+    case PROP_QUAD_SIGMA:
+      g_value_set_float (value, s->quad_sigma);
+      break;
+    case PROP_REFINE_EDGES:
+      g_value_set_boolean (value, s->refine_edges);
+      break;
+    case PROP_DECODE_SHARPENING:
+      g_value_set_double (value, s->decode_sharpening);
+      break;
+    case PROP_MAX_HAMMING:
+      g_value_set_int (value, s->max_hamming);
+      break;
+    case PROP_MIN_MARGIN:
+      g_value_set_float (value, s->min_margin);
+      break;
+    case PROP_BORDER_PX:
+      g_value_set_double (value, s->border_px);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      break;
+  }
+  GST_OBJECT_UNLOCK (self);
+}
+
+/* ---- Streaming ---- */
+
+static gboolean
+gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (trans);
+  TpDetectorParams settings;
+  GError *error = NULL;
+
+  GST_OBJECT_LOCK (self);
+  settings = self->settings;
+  self->settings_changed = FALSE;
+  GST_OBJECT_UNLOCK (self);
+
+  self->detector = tp_detector_new (&settings, &error);
+  if (self->detector == NULL) {
+    GST_ELEMENT_ERROR (self, LIBRARY, SETTINGS,
+        ("Could not create the AprilTag detector."), ("%s", error->message));
+    g_error_free (error);
+    return FALSE;
+  }
+  self->failing = FALSE;
+  return TRUE;
+}
+
+static gboolean
+gst_tagpose_apriltag_detect_stop (GstBaseTransform * trans)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (trans);
+
+  g_clear_pointer (&self->detector, tp_detector_free);
+  return TRUE;
+}
+
+/* The element is in passthrough so that GstVideoFilter maps frames read-only (a writable map
+ * of shared memory would copy the frame). Adding the meta still needs a writable buffer: make
+ * the buffer, not its memory, writable. */
+static GstFlowReturn
+gst_tagpose_apriltag_detect_prepare_output_buffer (GstBaseTransform * trans,
+    GstBuffer * input, GstBuffer ** outbuf)
+{
+  *outbuf = gst_buffer_is_writable (input) ? input : gst_buffer_copy (input);
+  return GST_FLOW_OK;
+}
+
+/* A borrowed 8-bit luma plane of a mapped frame. */
+typedef struct
+{
+  const guint8 *data;
+  gint width, height, stride;   /* px, px, bytes */
+} LumaPlane;
+
+static void
+luma_plane (const GstVideoFrame * frame, LumaPlane * luma)
+{
+  switch (GST_VIDEO_FRAME_FORMAT (frame)) {
+    case GST_VIDEO_FORMAT_GRAY8:
+    case GST_VIDEO_FORMAT_I420:
+    case GST_VIDEO_FORMAT_YV12:
+    case GST_VIDEO_FORMAT_NV12:
+    case GST_VIDEO_FORMAT_NV21:
+    case GST_VIDEO_FORMAT_Y42B:
+    case GST_VIDEO_FORMAT_Y444:
+      luma->data = GST_VIDEO_FRAME_PLANE_DATA (frame, 0);
+      luma->stride = GST_VIDEO_FRAME_PLANE_STRIDE (frame, 0);
+      break;
+    default:
+      /* The pad templates admit only the formats above. */
+      g_assert_not_reached ();
+  }
+  luma->width = GST_VIDEO_FRAME_WIDTH (frame);
+  luma->height = GST_VIDEO_FRAME_HEIGHT (frame);
+}
+
+/* Hands changed properties to the detector. On error the detector keeps its settings. */
+static void
+apply_settings (GstTagposeApriltagDetect * self)
+{
+  TpDetectorParams settings;
+  gboolean changed;
+  GError *error = NULL;
+
+  GST_OBJECT_LOCK (self);
+  changed = self->settings_changed;
+  settings = self->settings;
+  self->settings_changed = FALSE;
+  GST_OBJECT_UNLOCK (self);
+
+  if (changed && !tp_detector_set_params (self->detector, &settings, &error)) {
+    GST_ELEMENT_WARNING (self, LIBRARY, SETTINGS,
+        ("Could not apply the new detector settings; keeping the previous ones."),
+        ("%s", error->message));
+    g_error_free (error);
+  }
+}
+
+static void
+tag_from_detection (const TpDetection * d, TagposeTag * tag)
+{
+  tag->id = d->id;
+  tag->hamming = d->hamming;
+  tag->decision_margin = d->decision_margin;
+  memcpy (tag->center, d->center, sizeof tag->center);
+  memcpy (tag->corners, d->corners, sizeof tag->corners);
+}
+
+static GstFlowReturn
+gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
+    GstVideoFrame * frame)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (filter);
+  TagposeDetectionMeta *meta;
+  LumaPlane luma;
+  GError *error = NULL;
+  int n_border_dropped = 0;
+  gboolean ok;
+
+  apply_settings (self);
+  luma_plane (frame, &luma);
+
+  ok = tp_detector_detect (self->detector, luma.data, luma.width, luma.height,
+      luma.stride, self->detections, &n_border_dropped, &error);
+  if (!ok) {
+    /* One warning per run of failing frames, not one per frame. */
+    if (!self->failing)
+      GST_ELEMENT_WARNING (self, STREAM, FAILED,
+          ("AprilTag detection failed; frames pass with empty detections."),
+          ("%s", error->message));
+    else
+      GST_DEBUG_OBJECT (self, "detection failed: %s", error->message);
+    g_error_free (error);
+  }
+  self->failing = !ok;
+
+  g_array_set_size (self->tags, self->detections->len);
+  for (guint i = 0; i < self->detections->len; i++)
+    tag_from_detection (&g_array_index (self->detections, TpDetection, i),
+        &g_array_index (self->tags, TagposeTag, i));
+
+  meta = gst_buffer_add_tagpose_detection_meta (frame->buffer,
+      tp_detector_get_params (self->detector)->family, luma.width, luma.height,
+      (const TagposeTag *) self->tags->data, self->tags->len);
+  meta->n_border_dropped = n_border_dropped;
+  if (!ok)
+    GST_META_FLAG_SET (meta, TAGPOSE_DETECTION_META_FLAG_FAILED);
+
+  GST_LOG_OBJECT (self, "%u tags, %d dropped at the border", meta->n_tags,
+      n_border_dropped);
+  return GST_FLOW_OK;
+}
+
+/* ---- GObject ---- */
+
+static void
+gst_tagpose_apriltag_detect_finalize (GObject * object)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (object);
+
+  g_array_unref (self->detections);
+  g_array_unref (self->tags);
+  G_OBJECT_CLASS (gst_tagpose_apriltag_detect_parent_class)->finalize (object);
+}
+
+static void
+gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
+{
+  GObjectClass *gobject_class = G_OBJECT_CLASS (klass);
+  GstElementClass *element_class = GST_ELEMENT_CLASS (klass);
+  GstBaseTransformClass *trans_class = GST_BASE_TRANSFORM_CLASS (klass);
+  GstVideoFilterClass *filter_class = GST_VIDEO_FILTER_CLASS (klass);
+  const GParamFlags flags = G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS |
+      GST_PARAM_MUTABLE_PLAYING;
+  TpDetectorParams defaults;
+
+  GST_DEBUG_CATEGORY_INIT (gst_tagpose_apriltag_detect_debug, "apriltagdetect",
+      0, "AprilTag detection");
+
+  gobject_class->set_property = gst_tagpose_apriltag_detect_set_property;
+  gobject_class->get_property = gst_tagpose_apriltag_detect_get_property;
+  gobject_class->finalize = gst_tagpose_apriltag_detect_finalize;
+
+  /* The library's defaults are the element's. */
+  tp_detector_params_init (&defaults);
+
+  g_object_class_install_property (gobject_class, PROP_FAMILY,
+      g_param_spec_enum ("family", "Family", "AprilTag family to detect",
+          GST_TYPE_TAGPOSE_APRILTAG_FAMILY, family_index (defaults.family),
+          flags));
+  g_object_class_install_property (gobject_class, PROP_QUAD_DECIMATE,
+      g_param_spec_float ("quad-decimate", "Quad decimate",
+          "Decimation factor of the quad search (faster, less range); corners are "
+          "still refined at full resolution", 1.0f, G_MAXFLOAT,
+          defaults.quad_decimate, flags));
+  g_object_class_install_property (gobject_class, PROP_NTHREADS,
+      g_param_spec_int ("nthreads", "Threads", "Detector worker threads",
+          1, MAX_NTHREADS, defaults.nthreads, flags));
+  g_object_class_install_property (gobject_class, PROP_QUAD_SIGMA,
+      g_param_spec_float ("quad-sigma", "Quad sigma",
+          "Gaussian blur (px) of the image used for the quad search; 0 = none, "
+          "negative sharpens", -G_MAXFLOAT, G_MAXFLOAT, defaults.quad_sigma,
+          flags));
+  g_object_class_install_property (gobject_class, PROP_REFINE_EDGES,
+      g_param_spec_boolean ("refine-edges", "Refine edges",
+          "Snap quad edges to strong image gradients", defaults.refine_edges,
+          flags));
+  g_object_class_install_property (gobject_class, PROP_DECODE_SHARPENING,
+      g_param_spec_double ("decode-sharpening", "Decode sharpening",
+          "Sharpening of the sampled tag bits before decoding", 0.0, G_MAXDOUBLE,
+          defaults.decode_sharpening, flags));
+  g_object_class_install_property (gobject_class, PROP_MAX_HAMMING,
+      g_param_spec_int ("max-hamming", "Max Hamming",
+          "Bit errors corrected when decoding (more costs memory and raises false "
+          "detections)", 0, 3, defaults.max_hamming, flags));
+  g_object_class_install_property (gobject_class, PROP_MIN_MARGIN,
+      g_param_spec_float ("min-margin", "Min margin",
+          "Detections with a lower decision margin are dropped", 0.0f, G_MAXFLOAT,
+          defaults.min_margin, flags));
+  g_object_class_install_property (gobject_class, PROP_BORDER_PX,
+      g_param_spec_double ("border-px", "Border",
+          "Detections with a corner closer than this to the image edge (px) are "
+          "dropped: tags cut by the edge are misfitted", 0.0, G_MAXDOUBLE,
+          defaults.border_px, flags));
+
+  gst_element_class_add_static_pad_template (element_class, &sink_template);
+  gst_element_class_add_static_pad_template (element_class, &src_template);
+  gst_element_class_set_static_metadata (element_class, "AprilTag detector",
+      "Filter/Analyzer/Video",
+      "Detects AprilTags and attaches their corners as a TagposeDetectionMeta",
+      "tagpose developers");
+
+  trans_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_start);
+  trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_stop);
+  trans_class->prepare_output_buffer =
+      GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_prepare_output_buffer);
+  trans_class->transform_ip_on_passthrough = TRUE;
+  filter_class->transform_frame_ip =
+      GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_transform_frame_ip);
+
+  gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_APRILTAG_FAMILY, 0);
+}
+
+static void
+gst_tagpose_apriltag_detect_init (GstTagposeApriltagDetect * self)
+{
+  tp_detector_params_init (&self->settings);
+  self->detections = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  self->tags = g_array_new (FALSE, FALSE, sizeof (TagposeTag));
+  gst_base_transform_set_passthrough (GST_BASE_TRANSFORM (self), TRUE);
+}

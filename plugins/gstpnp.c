@@ -1,0 +1,518 @@
+/* gstpnp.c — pnp: turns the detection meta of each buffer into a pose meta.
+ *
+ * A thin wrapper over tp_pnp_solve_tag() / tp_pnp_solve_joint(): the image is never touched.
+ * The tag LUT and the camera calibration are loaded when the element starts (READY -> PAUSED);
+ * changing their paths later only takes effect at the next start.
+ */
+/**
+ * SECTION:element-pnp
+ * @title: pnp
+ *
+ * Solves the pose of the tag array in the camera from the #TagposeDetectionMeta that
+ * apriltagdetect attaches, and attaches a #TagposePoseMeta to every buffer: one array pose per
+ * known tag (mode=per-tag, the paper's method) or one pose from all corners (mode=joint).
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 v4l2src ! videoconvert ! apriltagdetect ! \
+ *     pnp tag-lut=h811.lut camera=h811-camera.yml ! madfuse ! posesink location=poses.csv
+ * ]|
+ */
+#ifdef HAVE_CONFIG_H
+#include "config.h"
+#endif
+
+#include "gstpnp.h"
+#include "gsttagposeelements.h"
+
+#include <tagpose/tagpose.h>
+#include <tagpose-meta.h>
+
+#include <string.h>
+
+GST_DEBUG_CATEGORY_STATIC (gst_tagpose_pnp_debug);
+#define GST_CAT_DEFAULT gst_tagpose_pnp_debug
+
+enum
+{
+  PROP_0,
+  PROP_TAG_LUT,
+  PROP_CAMERA,
+  PROP_SOLVER,
+  PROP_MODE,
+  PROP_REJECT_PX,
+};
+
+#define DEFAULT_SOLVER TP_SOLVER_APRILTAG
+#define DEFAULT_MODE TP_PNP_PER_TAG
+/* reject-px defaults to tp_joint_params_init()'s value. */
+
+struct _GstTagposePnp
+{
+  GstBaseTransform parent;
+
+  /* Properties, protected by the object lock. */
+  gchar *tag_lut_path;
+  gchar *camera_path;
+  TpSolver solver;
+  TpPnpMode mode;
+  gdouble reject_px;
+
+  /* Set in start() and cleared in stop(), both under the object lock so that set_property can
+   * tell whether the element is running; the streaming thread reads them without the lock in
+   * between. */
+  TpLut *lut;
+  GQuark lut_family;
+  TpCamera camera;
+
+  /* Streaming thread only. */
+  gboolean warned_caps_size;
+  gboolean warned_no_detections;
+  GArray *tag_poses;            /* TagposeTagPose scratch */
+  GArray *joint_detections;     /* TpDetection scratch */
+};
+
+G_DEFINE_TYPE (GstTagposePnp, gst_tagpose_pnp, GST_TYPE_BASE_TRANSFORM);
+GST_ELEMENT_REGISTER_DEFINE (pnp, "pnp", GST_RANK_NONE, GST_TYPE_TAGPOSE_PNP);
+
+static GstStaticPadTemplate sink_template = GST_STATIC_PAD_TEMPLATE ("sink",
+    GST_PAD_SINK, GST_PAD_ALWAYS, GST_STATIC_CAPS ("video/x-raw(ANY)"));
+static GstStaticPadTemplate src_template = GST_STATIC_PAD_TEMPLATE ("src",
+    GST_PAD_SRC, GST_PAD_ALWAYS, GST_STATIC_CAPS ("video/x-raw(ANY)"));
+
+#define GST_TYPE_TAGPOSE_PNP_SOLVER (gst_tagpose_pnp_solver_get_type ())
+static GType
+gst_tagpose_pnp_solver_get_type (void)
+{
+  static GType type = 0;
+  /* Nicks are tp_solver_name()'s names. */
+  static const GEnumValue values[] = {
+    {TP_SOLVER_APRILTAG, "libapriltag homography + orthogonal iteration", "apriltag"},
+    {TP_SOLVER_SQPNP, "OpenCV SQPnP", "sqpnp"},
+    {TP_SOLVER_EPNP, "OpenCV EPnP (fragile on one tag's 4 coplanar points)", "epnp"},
+    {TP_SOLVER_IPPE, "OpenCV IPPE, best of both solutions", "ippe"},
+    {TP_SOLVER_IPPE_SQUARE, "OpenCV IPPE for squares (IPPE in joint mode)", "ippe-square"},
+    {TP_SOLVER_ITERATIVE, "OpenCV Levenberg-Marquardt", "iterative"},
+    {0, NULL, NULL},
+  };
+  G_STATIC_ASSERT (G_N_ELEMENTS (values) == TP_SOLVER_COUNT + 1);
+
+  if (g_once_init_enter (&type))
+    g_once_init_leave (&type, g_enum_register_static ("GstTagposePnpSolver", values));
+  return type;
+}
+
+#define GST_TYPE_TAGPOSE_PNP_MODE (gst_tagpose_pnp_mode_get_type ())
+static GType
+gst_tagpose_pnp_mode_get_type (void)
+{
+  static GType type = 0;
+  static const GEnumValue values[] = {
+    {TP_PNP_PER_TAG, "One solve per tag, each giving an array pose", "per-tag"},
+    {TP_PNP_JOINT, "One solve over the corners of all known tags", "joint"},
+    {0, NULL, NULL},
+  };
+
+  if (g_once_init_enter (&type))
+    g_once_init_leave (&type, g_enum_register_static ("GstTagposePnpMode", values));
+  return type;
+}
+
+/* Sets *@path to a copy of @value unless the element is running: the file is only read in
+ * start(), so a change while running would make the property lie about what is in use. */
+static void
+set_path_property (GstTagposePnp * self, gchar ** path, const GValue * value,
+    const gchar * name)
+{
+  GST_OBJECT_LOCK (self);
+  if (self->lut != NULL) {
+    GST_WARNING_OBJECT (self, "%s cannot change while running; set it in the READY state",
+        name);
+  } else {
+    g_free (*path);
+    *path = g_value_dup_string (value);
+  }
+  GST_OBJECT_UNLOCK (self);
+}
+
+static void
+gst_tagpose_pnp_set_property (GObject * object, guint prop_id, const GValue * value,
+    GParamSpec * pspec)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (object);
+
+  switch (prop_id) {
+    case PROP_TAG_LUT:
+      set_path_property (self, &self->tag_lut_path, value, "tag-lut");
+      break;
+    case PROP_CAMERA:
+      set_path_property (self, &self->camera_path, value, "camera");
+      break;
+    case PROP_SOLVER:
+      GST_OBJECT_LOCK (self);
+      self->solver = g_value_get_enum (value);
+      GST_OBJECT_UNLOCK (self);
+      break;
+    case PROP_MODE:
+      GST_OBJECT_LOCK (self);
+      self->mode = g_value_get_enum (value);
+      GST_OBJECT_UNLOCK (self);
+      break;
+    case PROP_REJECT_PX:
+      GST_OBJECT_LOCK (self);
+      self->reject_px = g_value_get_double (value);
+      GST_OBJECT_UNLOCK (self);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      break;
+  }
+}
+
+static void
+gst_tagpose_pnp_get_property (GObject * object, guint prop_id, GValue * value,
+    GParamSpec * pspec)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (object);
+
+  GST_OBJECT_LOCK (self);
+  switch (prop_id) {
+    case PROP_TAG_LUT:
+      g_value_set_string (value, self->tag_lut_path);
+      break;
+    case PROP_CAMERA:
+      g_value_set_string (value, self->camera_path);
+      break;
+    case PROP_SOLVER:
+      g_value_set_enum (value, self->solver);
+      break;
+    case PROP_MODE:
+      g_value_set_enum (value, self->mode);
+      break;
+    case PROP_REJECT_PX:
+      g_value_set_double (value, self->reject_px);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      break;
+  }
+  GST_OBJECT_UNLOCK (self);
+}
+
+/* Posts the error of a failed load of the file @path given by property @name: NOT_FOUND for a
+ * missing file, OPEN_READ for an unreadable one, SETTINGS for a malformed one. The message is
+ * the library's, which names the file and the problem. */
+static void
+post_load_error (GstTagposePnp * self, const gchar * name, const gchar * path,
+    const GError * err)
+{
+  GstResourceError code = GST_RESOURCE_ERROR_SETTINGS;
+
+  if (g_error_matches (err, TP_ERROR, TP_ERROR_IO))
+    code = g_file_test (path, G_FILE_TEST_EXISTS) ? GST_RESOURCE_ERROR_OPEN_READ :
+        GST_RESOURCE_ERROR_NOT_FOUND;
+
+  /* GST_ELEMENT_ERROR spelled out, as the error code is only known at run time. */
+  gst_element_message_full (GST_ELEMENT (self), GST_MESSAGE_ERROR, GST_RESOURCE_ERROR, code,
+      g_strdup_printf ("Cannot load %s: %s", name, err->message),
+      g_strdup_printf ("%s=%s", name, path), __FILE__, GST_FUNCTION, __LINE__);
+}
+
+static gboolean
+gst_tagpose_pnp_start (GstBaseTransform * trans)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+  gchar *lut_path, *camera_path;
+  TpLut *lut = NULL;
+  TpCamera camera;
+  GError *err = NULL;
+
+  GST_OBJECT_LOCK (self);
+  lut_path = g_strdup (self->tag_lut_path);
+  camera_path = g_strdup (self->camera_path);
+  GST_OBJECT_UNLOCK (self);
+
+  if (lut_path == NULL || camera_path == NULL) {
+    GST_ELEMENT_ERROR (self, RESOURCE, NOT_FOUND,
+        ("The %s property is not set", lut_path == NULL ? "tag-lut" : "camera"), (NULL));
+    goto fail;
+  }
+  lut = tp_lut_load (lut_path, &err);
+  if (lut == NULL) {
+    post_load_error (self, "tag-lut", lut_path, err);
+    goto fail;
+  }
+  if (!tp_camera_load (camera_path, &camera, &err)) {
+    post_load_error (self, "camera", camera_path, err);
+    goto fail;
+  }
+  GST_INFO_OBJECT (self, "LUT %s: %u %s tags in %s; camera %s: %dx%d px", lut_path,
+      tp_lut_size (lut), lut->family, lut->unit, camera_path, camera.width, camera.height);
+
+  GST_OBJECT_LOCK (self);
+  self->lut = lut;
+  self->lut_family = g_quark_from_string (lut->family);
+  self->camera = camera;
+  GST_OBJECT_UNLOCK (self);
+  self->warned_caps_size = FALSE;
+  self->warned_no_detections = FALSE;
+  g_free (lut_path);
+  g_free (camera_path);
+  return TRUE;
+
+fail:
+  g_clear_error (&err);
+  g_clear_pointer (&lut, tp_lut_free);
+  g_free (lut_path);
+  g_free (camera_path);
+  return FALSE;
+}
+
+static gboolean
+gst_tagpose_pnp_stop (GstBaseTransform * trans)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+
+  GST_OBJECT_LOCK (self);
+  g_clear_pointer (&self->lut, tp_lut_free);
+  GST_OBJECT_UNLOCK (self);
+  return TRUE;
+}
+
+static gboolean
+gst_tagpose_pnp_set_caps (GstBaseTransform * trans, GstCaps * incaps, GstCaps * outcaps)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+  GstStructure *s = gst_caps_get_structure (incaps, 0);
+  gint width, height;
+
+  if (!gst_structure_get_int (s, "width", &width) ||
+      !gst_structure_get_int (s, "height", &height))
+    return TRUE;
+
+  /* Intrinsics only hold for the image size they were calibrated at. */
+  if ((width != self->camera.width || height != self->camera.height) &&
+      !self->warned_caps_size) {
+    GST_ELEMENT_WARNING (self, STREAM, FORMAT,
+        ("The video is %dx%d px but the camera was calibrated at %dx%d px; poses will be wrong",
+            width, height, self->camera.width, self->camera.height), (NULL));
+    self->warned_caps_size = TRUE;
+  }
+  return TRUE;
+}
+
+/* The LUT entry of @tag, or NULL when its family or id is not in the LUT. */
+static const TpLutTag *
+find_lut_tag (GstTagposePnp * self, const TagposeDetectionMeta * det,
+    const TagposeTag * tag)
+{
+  return det->family == self->lut_family ? tp_lut_find (self->lut, tag->id) : NULL;
+}
+
+static void
+solve_per_tag (GstTagposePnp * self, TpSolver solver, const TagposeDetectionMeta * det,
+    TagposePoseMeta * pose)
+{
+  guint i;
+
+  g_array_set_size (self->tag_poses, 0);
+  for (i = 0; i < det->n_tags; i++) {
+    const TagposeTag *tag = &det->tags[i];
+    const TpLutTag *lut_tag = find_lut_tag (self, det, tag);
+    TagposeTagPose tag_pose;
+    TpTagPose tp;
+    GError *err = NULL;
+
+    if (lut_tag == NULL) {
+      pose->n_unknown++;
+      continue;
+    }
+    if (!tp_pnp_solve_tag (solver, &self->camera, lut_tag, tag->corners, &tp, &err)) {
+      GST_LOG_OBJECT (self, "tag %d: %s", tag->id, err->message);
+      g_error_free (err);
+      pose->n_failed++;
+      continue;
+    }
+    tag_pose = (TagposeTagPose) {
+      .tag_id = tag->id,
+      .array_in_camera = tp.array_in_camera,
+      .rms_px = tp.rms_px,
+      .ambiguity = tp.ambiguity,
+      .center = {tag->center[0], tag->center[1]},
+      .weight = tp.weight,
+      .inlier = TRUE,
+    };
+    g_array_append_val (self->tag_poses, tag_pose);
+  }
+  tagpose_pose_meta_set_tag_poses (pose, (const TagposeTagPose *) self->tag_poses->data,
+      self->tag_poses->len);
+}
+
+static void
+solve_joint (GstTagposePnp * self, TpSolver solver, const TpJointParams * params,
+    const TagposeDetectionMeta * det, TagposePoseMeta * pose)
+{
+  TpJointPose joint;
+  GError *err = NULL;
+  guint i;
+
+  g_array_set_size (self->joint_detections, 0);
+  for (i = 0; i < det->n_tags; i++) {
+    const TagposeTag *tag = &det->tags[i];
+    TpDetection d = {
+      .id = tag->id,
+      .hamming = tag->hamming,
+      .decision_margin = tag->decision_margin,
+    };
+
+    if (find_lut_tag (self, det, tag) == NULL) {
+      pose->n_unknown++;
+      continue;
+    }
+    /* d.H stays zero: the joint solve fits its own homographies. */
+    memcpy (d.center, tag->center, sizeof d.center);
+    memcpy (d.corners, tag->corners, sizeof d.corners);
+    g_array_append_val (self->joint_detections, d);
+  }
+  if (self->joint_detections->len == 0)
+    return;
+
+  if (!tp_pnp_solve_joint (solver, &self->camera, self->lut, params,
+          (const TpDetection *) self->joint_detections->data,
+          self->joint_detections->len, &joint, NULL, &err)) {
+    GST_LOG_OBJECT (self, "joint solve: %s", err->message);
+    g_error_free (err);
+    pose->n_failed = self->joint_detections->len;
+    return;
+  }
+  pose->joint_valid = TRUE;
+  pose->joint = joint.array_in_camera;
+  pose->joint_rms_px = joint.rms_px;
+  pose->joint_n_used = joint.n_used;
+  pose->joint_n_rejected = joint.n_rejected;
+}
+
+static GstFlowReturn
+gst_tagpose_pnp_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+  TagposeDetectionMeta *det;
+  TagposePoseMeta *pose;
+  TpJointParams joint_params;
+  TpSolver solver;
+  TpPnpMode mode;
+
+  tp_joint_params_init (&joint_params);
+  GST_OBJECT_LOCK (self);
+  solver = self->solver;
+  mode = self->mode;
+  joint_params.reject_px = self->reject_px;
+  GST_OBJECT_UNLOCK (self);
+
+  /* A second pnp in a chain replaces the first one's result rather than hiding behind it. */
+  while ((pose = gst_buffer_get_tagpose_pose_meta (buf)) != NULL)
+    gst_buffer_remove_meta (buf, (GstMeta *) pose);
+  pose = gst_buffer_add_tagpose_pose_meta (buf, tp_solver_name (solver),
+      mode == TP_PNP_JOINT ? TAGPOSE_POSE_MODE_JOINT : TAGPOSE_POSE_MODE_PER_TAG,
+      self->lut->unit_in_mm);
+
+  det = gst_buffer_get_tagpose_detection_meta (buf);
+  if (det == NULL) {
+    if (!self->warned_no_detections) {
+      GST_ELEMENT_WARNING (self, STREAM, FAILED,
+          ("Buffers carry no tag detections; is apriltagdetect upstream?"), (NULL));
+      self->warned_no_detections = TRUE;
+    }
+    return GST_FLOW_OK;
+  }
+
+  if (mode == TP_PNP_JOINT)
+    solve_joint (self, solver, &joint_params, det, pose);
+  else
+    solve_per_tag (self, solver, det, pose);
+  GST_LOG_OBJECT (self, "%u tags: %u poses, %u unknown, %u failed, joint %s", det->n_tags,
+      pose->n_tag_poses, pose->n_unknown, pose->n_failed, pose->joint_valid ? "yes" : "no");
+  return GST_FLOW_OK;
+}
+
+static void
+gst_tagpose_pnp_finalize (GObject * object)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (object);
+
+  g_free (self->tag_lut_path);
+  g_free (self->camera_path);
+  g_clear_pointer (&self->lut, tp_lut_free);
+  g_array_unref (self->tag_poses);
+  g_array_unref (self->joint_detections);
+  G_OBJECT_CLASS (gst_tagpose_pnp_parent_class)->finalize (object);
+}
+
+static void
+gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
+{
+  GObjectClass *gobject_class = G_OBJECT_CLASS (klass);
+  GstElementClass *element_class = GST_ELEMENT_CLASS (klass);
+  GstBaseTransformClass *trans_class = GST_BASE_TRANSFORM_CLASS (klass);
+  TpJointParams joint_defaults;
+
+  tp_joint_params_init (&joint_defaults);
+  GST_DEBUG_CATEGORY_INIT (gst_tagpose_pnp_debug, "pnp", 0, "tagpose PnP");
+
+  gobject_class->set_property = gst_tagpose_pnp_set_property;
+  gobject_class->get_property = gst_tagpose_pnp_get_property;
+  gobject_class->finalize = gst_tagpose_pnp_finalize;
+
+  g_object_class_install_property (gobject_class, PROP_TAG_LUT,
+      g_param_spec_string ("tag-lut", "Tag LUT",
+          "Path of the tag look-up table (docs/LUT-FORMAT.md); read when the element starts",
+          NULL, G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+  g_object_class_install_property (gobject_class, PROP_CAMERA,
+      g_param_spec_string ("camera", "Camera calibration",
+          "Path of the OpenCV camera calibration file (YAML, XML or JSON); read when the "
+          "element starts", NULL,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+  g_object_class_install_property (gobject_class, PROP_SOLVER,
+      g_param_spec_enum ("solver", "Solver", "PnP solver", GST_TYPE_TAGPOSE_PNP_SOLVER,
+          DEFAULT_SOLVER,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
+  g_object_class_install_property (gobject_class, PROP_MODE,
+      g_param_spec_enum ("mode", "Mode", "Per-tag poses (for madfuse) or one joint pose",
+          GST_TYPE_TAGPOSE_PNP_MODE, DEFAULT_MODE,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
+  g_object_class_install_property (gobject_class, PROP_REJECT_PX,
+      g_param_spec_double ("reject-px", "Joint rejection threshold",
+          "Joint mode: a tag whose corner reprojection RMS exceeds this (px) and 5x the median "
+          "is dropped and the pose solved again", 0.0, G_MAXDOUBLE, joint_defaults.reject_px,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
+
+  gst_element_class_add_static_pad_template (element_class, &sink_template);
+  gst_element_class_add_static_pad_template (element_class, &src_template);
+  gst_element_class_set_static_metadata (element_class, "AprilTag array PnP",
+      "Filter/Analyzer/Video",
+      "Solves the tag array's pose from apriltagdetect's detections, per tag or jointly",
+      "tagpose");
+
+  trans_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_start);
+  trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_stop);
+  trans_class->set_caps = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_set_caps);
+  trans_class->transform_ip = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_transform_ip);
+
+  gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_SOLVER, 0);
+  gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_MODE, 0);
+}
+
+static void
+gst_tagpose_pnp_init (GstTagposePnp * self)
+{
+  TpJointParams joint_defaults;
+
+  tp_joint_params_init (&joint_defaults);
+  self->solver = DEFAULT_SOLVER;
+  self->mode = DEFAULT_MODE;
+  self->reject_px = joint_defaults.reject_px;
+  self->tag_poses = g_array_new (FALSE, FALSE, sizeof (TagposeTagPose));
+  self->joint_detections = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  /* Only metas change: work in place on the (possibly shallow-copied) buffer. */
+  gst_base_transform_set_in_place (GST_BASE_TRANSFORM (self), TRUE);
+}

@@ -1,0 +1,446 @@
+/* gstposesink.c — posesink: one pose row per buffer, to a file or stdout.
+ *
+ * A thin wrapper over tp_pose_row_to_csv() / tp_pose_row_to_json(). Rows go through buffered
+ * stdio, flushed at EOS and when the element stops.
+ */
+/**
+ * SECTION:element-posesink
+ * @title: posesink
+ *
+ * Writes one row per buffer with the platform pose of its #TagposePoseMeta: the fused pose
+ * once madfuse has run, else the joint pose (pnp mode=joint). A per-tag pose meta that madfuse
+ * has not processed, or a buffer without a pose meta, gives a row without a pose (counts 0).
+ * Every row is also emitted as the #GstTagposePoseSink::pose signal and, when post-messages is
+ * set, posted on the bus as an element message with the same "tagpose/pose" structure.
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 ... ! pnp tag-lut=array.lut camera=camera.yml ! madfuse ! \
+ *     posesink location=poses.csv
+ * ]|
+ */
+#ifdef HAVE_CONFIG_H
+#include "config.h"
+#endif
+
+#include "gstposesink.h"
+#include "gsttagposeelements.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <glib/gstdio.h>
+#include <tagpose/tagpose.h>
+#include <tagpose-meta.h>
+
+GST_DEBUG_CATEGORY_STATIC (gst_tagpose_pose_sink_debug);
+#define GST_CAT_DEFAULT gst_tagpose_pose_sink_debug
+
+enum
+{
+  PROP_0,
+  PROP_LOCATION,
+  PROP_FORMAT,
+  PROP_POST_MESSAGES,
+};
+
+enum
+{
+  SIGNAL_POSE,
+  N_SIGNALS
+};
+
+#define DEFAULT_FORMAT GST_TAGPOSE_POSE_SINK_FORMAT_CSV
+#define DEFAULT_POST_MESSAGES TRUE
+
+static guint signals[N_SIGNALS];
+
+struct _GstTagposePoseSink
+{
+  GstBaseSink parent;
+
+  /* Protected by the object lock. @location and @format are copied in start() and cannot
+   * change while @running. */
+  gchar *location;              /* NULL: stdout */
+  GstTagposePoseSinkFormat format;
+  gboolean post_messages;
+  gboolean running;
+
+  /* Streaming thread (and start/stop) only. */
+  FILE *file;                   /* owned, or stdout */
+  gchar *file_name;             /* for messages: the location or "stdout" */
+  GstTagposePoseSinkFormat active_format;
+  guint64 n_rendered;           /* buffers rendered since start */
+  GString *line;                /* scratch */
+};
+
+G_DEFINE_TYPE (GstTagposePoseSink, gst_tagpose_pose_sink, GST_TYPE_BASE_SINK);
+GST_ELEMENT_REGISTER_DEFINE (posesink, "posesink", GST_RANK_NONE,
+    GST_TYPE_TAGPOSE_POSE_SINK);
+
+static GstStaticPadTemplate sink_template = GST_STATIC_PAD_TEMPLATE ("sink",
+    GST_PAD_SINK, GST_PAD_ALWAYS, GST_STATIC_CAPS_ANY);
+
+GType
+gst_tagpose_pose_sink_format_get_type (void)
+{
+  static GType type = 0;
+  static const GEnumValue values[] = {
+    {GST_TAGPOSE_POSE_SINK_FORMAT_CSV, "CSV with a header line", "csv"},
+    {GST_TAGPOSE_POSE_SINK_FORMAT_JSONL, "One JSON object per line", "jsonl"},
+    {0, NULL, NULL}
+  };
+
+  if (g_once_init_enter (&type))
+    g_once_init_leave (&type,
+        g_enum_register_static ("GstTagposePoseSinkFormat", values));
+  return type;
+}
+
+/* ---- Properties ---- */
+
+static void
+gst_tagpose_pose_sink_set_property (GObject * object, guint prop_id,
+    const GValue * value, GParamSpec * pspec)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (object);
+
+  GST_OBJECT_LOCK (self);
+  switch (prop_id) {
+    case PROP_LOCATION:
+      if (self->running)
+        g_warning ("posesink: location can only be changed in the NULL or READY state");
+      else {
+        g_free (self->location);
+        self->location = g_value_dup_string (value);
+      }
+      break;
+    case PROP_FORMAT:
+      if (self->running)
+        g_warning ("posesink: format can only be changed in the NULL or READY state");
+      else
+        self->format = g_value_get_enum (value);
+      break;
+    case PROP_POST_MESSAGES:
+      self->post_messages = g_value_get_boolean (value);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      break;
+  }
+  GST_OBJECT_UNLOCK (self);
+}
+
+static void
+gst_tagpose_pose_sink_get_property (GObject * object, guint prop_id,
+    GValue * value, GParamSpec * pspec)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (object);
+
+  GST_OBJECT_LOCK (self);
+  switch (prop_id) {
+    case PROP_LOCATION:
+      g_value_set_string (value, self->location);
+      break;
+    case PROP_FORMAT:
+      g_value_set_enum (value, self->format);
+      break;
+    case PROP_POST_MESSAGES:
+      g_value_set_boolean (value, self->post_messages);
+      break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
+      break;
+  }
+  GST_OBJECT_UNLOCK (self);
+}
+
+/* ---- Output ---- */
+
+/* Writes @len bytes of @data; on failure posts an error naming the file. */
+static gboolean
+write_bytes (GstTagposePoseSink * self, const gchar * data, gsize len)
+{
+  if (fwrite (data, 1, len, self->file) == len && !ferror (self->file))
+    return TRUE;
+  GST_ELEMENT_ERROR (self, RESOURCE, WRITE,
+      ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+  return FALSE;
+}
+
+/* Pushes buffered rows to the file; on failure posts an error naming the file. */
+static gboolean
+flush_file (GstTagposePoseSink * self)
+{
+  if (fflush (self->file) == 0)
+    return TRUE;
+  GST_ELEMENT_ERROR (self, RESOURCE, WRITE,
+      ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+  return FALSE;
+}
+
+static gboolean
+gst_tagpose_pose_sink_start (GstBaseSink * sink)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
+  gchar *location;
+
+  GST_OBJECT_LOCK (self);
+  location = g_strdup (self->location);
+  self->active_format = self->format;
+  self->running = TRUE;
+  GST_OBJECT_UNLOCK (self);
+
+  if (location == NULL) {
+    self->file = stdout;
+    self->file_name = g_strdup ("stdout");
+  } else {
+    self->file = g_fopen (location, "w");
+    self->file_name = location;
+    location = NULL;
+    if (self->file == NULL) {
+      GST_ELEMENT_ERROR (self, RESOURCE, OPEN_WRITE,
+          ("Could not open file \"%s\" for writing.", self->file_name),
+          GST_ERROR_SYSTEM);
+      goto fail;
+    }
+  }
+  self->n_rendered = 0;
+
+  if (self->active_format == GST_TAGPOSE_POSE_SINK_FORMAT_CSV) {
+    g_string_assign (self->line, tp_pose_csv_header ());
+    g_string_append_c (self->line, '\n');
+    if (!write_bytes (self, self->line->str, self->line->len))
+      goto fail;
+  }
+  return TRUE;
+
+fail:
+  if (self->file != NULL && self->file != stdout)
+    fclose (self->file);
+  self->file = NULL;
+  g_clear_pointer (&self->file_name, g_free);
+  GST_OBJECT_LOCK (self);
+  self->running = FALSE;
+  GST_OBJECT_UNLOCK (self);
+  return FALSE;
+}
+
+static gboolean
+gst_tagpose_pose_sink_stop (GstBaseSink * sink)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
+
+  if (self->file != NULL) {
+    if (self->file == stdout)
+      flush_file (self);
+    else if (fclose (self->file) != 0)
+      GST_ELEMENT_ERROR (self, RESOURCE, CLOSE,
+          ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+    self->file = NULL;
+  }
+  g_clear_pointer (&self->file_name, g_free);
+
+  GST_OBJECT_LOCK (self);
+  self->running = FALSE;
+  GST_OBJECT_UNLOCK (self);
+  return TRUE;
+}
+
+static gboolean
+gst_tagpose_pose_sink_event (GstBaseSink * sink, GstEvent * event)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
+
+  if (GST_EVENT_TYPE (event) == GST_EVENT_EOS && !flush_file (self)) {
+    gst_event_unref (event);
+    return FALSE;
+  }
+  return GST_BASE_SINK_CLASS (gst_tagpose_pose_sink_parent_class)->event (sink,
+      event);
+}
+
+/* ---- Rows ---- */
+
+/* The frame number of a row: the running index of buffers since start. Kept in one place so
+ * that a camera's own frame id can take over here. */
+static guint64
+frame_number (GstTagposePoseSink * self, GstBuffer * buffer)
+{
+  return self->n_rendered;
+}
+
+/* Fills the pose fields of @row from @meta (may be NULL): the fused pose once madfuse has
+ * processed the meta, else the joint pose in joint mode, else no pose. */
+static void
+row_set_pose (TpPoseRow * row, const TagposePoseMeta * meta)
+{
+  row->valid = FALSE;
+  row->tags_used = row->tags_rejected = 0;
+  row->rms_px = NAN;
+  tp_pose_identity (&row->pose);
+
+  if (meta == NULL)
+    return;
+  if (meta->fused_done) {
+    row->valid = meta->fused_valid;
+    row->pose = meta->fused;
+    row->tags_used = meta->fused_n_used;
+    row->tags_rejected = meta->fused_n_rejected;
+    row->rms_px = meta->fused_rms_px;
+  } else if (meta->mode == TAGPOSE_POSE_MODE_JOINT) {
+    row->valid = meta->joint_valid;
+    row->pose = meta->joint;
+    row->tags_used = meta->joint_n_used;
+    row->tags_rejected = meta->joint_n_rejected;
+    row->rms_px = meta->joint_rms_px;
+  }
+}
+
+/* The "tagpose/pose" structure of @row. Pose fields are present only when valid is TRUE,
+ * rms-px only when known. */
+static GstStructure *
+row_to_structure (const TpPoseRow * row)
+{
+  GstStructure *s = gst_structure_new ("tagpose/pose",
+      "frame", G_TYPE_UINT64, row->frame,
+      "pts-ns", G_TYPE_INT64, row->pts_ns,
+      "valid", G_TYPE_BOOLEAN, row->valid,
+      "tags-used", G_TYPE_INT, row->tags_used,
+      "tags-rejected", G_TYPE_INT, row->tags_rejected, NULL);
+
+  if (row->valid) {
+    gdouble euler[3], q[4];
+
+    tp_pose_to_xyz_euler_deg (&row->pose, NULL, euler);
+    tp_rot_to_quat (row->pose.R, q);
+    gst_structure_set (s,
+        "x", G_TYPE_DOUBLE, row->pose.t[0],
+        "y", G_TYPE_DOUBLE, row->pose.t[1],
+        "z", G_TYPE_DOUBLE, row->pose.t[2],
+        "rx", G_TYPE_DOUBLE, euler[0],
+        "ry", G_TYPE_DOUBLE, euler[1],
+        "rz", G_TYPE_DOUBLE, euler[2],
+        "qw", G_TYPE_DOUBLE, q[0],
+        "qx", G_TYPE_DOUBLE, q[1],
+        "qy", G_TYPE_DOUBLE, q[2], "qz", G_TYPE_DOUBLE, q[3], NULL);
+  }
+  if (isfinite (row->rms_px))
+    gst_structure_set (s, "rms-px", G_TYPE_DOUBLE, row->rms_px, NULL);
+  return s;
+}
+
+static GstFlowReturn
+gst_tagpose_pose_sink_render (GstBaseSink * sink, GstBuffer * buffer)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
+  GstClockTime pts = GST_BUFFER_PTS (buffer);
+  GstStructure *s;
+  gboolean post;
+  TpPoseRow row;
+
+  row.frame = frame_number (self, buffer);
+  row.pts_ns = GST_CLOCK_TIME_IS_VALID (pts) ? (gint64) pts : -1;
+  row_set_pose (&row, gst_buffer_get_tagpose_pose_meta (buffer));
+  self->n_rendered++;
+
+  g_string_truncate (self->line, 0);
+  if (self->active_format == GST_TAGPOSE_POSE_SINK_FORMAT_CSV)
+    tp_pose_row_to_csv (&row, self->line);
+  else
+    tp_pose_row_to_json (&row, self->line);
+  if (!write_bytes (self, self->line->str, self->line->len))
+    return GST_FLOW_ERROR;
+
+  GST_OBJECT_LOCK (self);
+  post = self->post_messages;
+  GST_OBJECT_UNLOCK (self);
+
+  s = row_to_structure (&row);
+  g_signal_emit (self, signals[SIGNAL_POSE], 0, s);
+  if (post)
+    gst_element_post_message (GST_ELEMENT (self),
+        gst_message_new_element (GST_OBJECT (self), s));
+  else
+    gst_structure_free (s);
+  return GST_FLOW_OK;
+}
+
+/* ---- GObject ---- */
+
+static void
+gst_tagpose_pose_sink_finalize (GObject * object)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (object);
+
+  g_free (self->location);
+  g_string_free (self->line, TRUE);
+  G_OBJECT_CLASS (gst_tagpose_pose_sink_parent_class)->finalize (object);
+}
+
+static void
+gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
+{
+  GObjectClass *gobject_class = G_OBJECT_CLASS (klass);
+  GstElementClass *element_class = GST_ELEMENT_CLASS (klass);
+  GstBaseSinkClass *sink_class = GST_BASE_SINK_CLASS (klass);
+
+  GST_DEBUG_CATEGORY_INIT (gst_tagpose_pose_sink_debug, "posesink", 0,
+      "Pose table writer");
+
+  gobject_class->set_property = gst_tagpose_pose_sink_set_property;
+  gobject_class->get_property = gst_tagpose_pose_sink_get_property;
+  gobject_class->finalize = gst_tagpose_pose_sink_finalize;
+
+  g_object_class_install_property (gobject_class, PROP_LOCATION,
+      g_param_spec_string ("location", "Location",
+          "File to write the pose rows to (NULL: stdout)", NULL,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+  g_object_class_install_property (gobject_class, PROP_FORMAT,
+      g_param_spec_enum ("format", "Format", "Row format",
+          GST_TYPE_TAGPOSE_POSE_SINK_FORMAT, DEFAULT_FORMAT,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+  g_object_class_install_property (gobject_class, PROP_POST_MESSAGES,
+      g_param_spec_boolean ("post-messages", "Post messages",
+          "Post each row as a \"tagpose/pose\" element message on the bus",
+          DEFAULT_POST_MESSAGES,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS |
+          GST_PARAM_MUTABLE_PLAYING));
+
+  /**
+   * GstTagposePoseSink::pose:
+   * @sink: the posesink
+   * @pose: the row as a "tagpose/pose" structure (borrowed, valid during the emission):
+   *   frame (guint64), pts-ns (gint64, -1 if none), valid (gboolean), tags-used and
+   *   tags-rejected (gint); when valid, x, y, z (LUT units, mm by default), rx, ry, rz (degrees,
+   *   R = Rz·Ry·Rx), qw, qx, qy, qz; rms-px (px) when known.
+   *
+   * Emitted from the streaming thread for every buffer.
+   */
+  signals[SIGNAL_POSE] = g_signal_new ("pose", G_TYPE_FROM_CLASS (klass),
+      G_SIGNAL_RUN_LAST, 0, NULL, NULL, NULL, G_TYPE_NONE, 1,
+      GST_TYPE_STRUCTURE | G_SIGNAL_TYPE_STATIC_SCOPE);
+
+  gst_element_class_add_static_pad_template (element_class, &sink_template);
+  gst_element_class_set_static_metadata (element_class, "Pose sink",
+      "Sink/Analyzer",
+      "Writes the platform pose of each buffer's TagposePoseMeta as CSV or JSON lines",
+      "tagpose developers");
+
+  sink_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_start);
+  sink_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_stop);
+  sink_class->event = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_event);
+  sink_class->render = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_render);
+
+  gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_POSE_SINK_FORMAT, 0);
+}
+
+static void
+gst_tagpose_pose_sink_init (GstTagposePoseSink * self)
+{
+  self->format = DEFAULT_FORMAT;
+  self->post_messages = DEFAULT_POST_MESSAGES;
+  self->line = g_string_new (NULL);
+  /* A data sink: write rows as they come, not against the clock. */
+  gst_base_sink_set_sync (GST_BASE_SINK (self), FALSE);
+}

@@ -1,0 +1,23 @@
+# One GStreamer plugin, one file per element, each a thin wrapper over libtagpose.
+plugin_source_names = [
+  'gsttagposeplugin.c',
+  'gstapriltagdetect.c',
+  'gstpnp.c',
+  'gstmadfuse.c',
+  'gstposesink.c',
+]
+plugin_sources = []
+foreach s : plugin_source_names
+  if fs.exists(s)
+    plugin_sources += files(s)
+  endif
+endforeach
+
+plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
+
+gsttagpose = shared_module('gsttagpose', plugin_sources,
+  c_args : ['-DPACKAGE="tagpose"', '-DVERSION="@0@"'.format(meson.project_version()),
+            '-DGST_PACKAGE_NAME="tagpose"', '-DGST_PACKAGE_ORIGIN="https://example.invalid/tagpose"'],
+  dependencies : [tagpose_meta_dep, gst_base_dep],
+  install : true,
+  install_dir : plugins_install_dir)

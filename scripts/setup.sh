@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Installs what tagpose needs on Debian 12 (apt-get, only when something is missing), then
+# configures and builds the tree in $BUILD_DIR (default: build/). Extra arguments go to
+# `meson setup` (e.g. -Db_sanitize=address,undefined).
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+build_dir=${BUILD_DIR:-$here/build}
+
+packages=(
+  meson ninja-build pkg-config gcc g++
+  libglib2.0-dev
+  libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
+  gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
+  libopencv-dev libapriltag-dev libpng-dev libcairo2-dev libceres-dev libcmocka-dev
+  libaravis-dev aravis-tools-cli iproute2
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+if [ ! -f "$build_dir/build.ninja" ]; then
+  meson setup "$build_dir" "$here" "$@"
+elif [ $# -gt 0 ]; then
+  meson configure "$build_dir" "$@"
+fi
+ninja -C "$build_dir"

@@ -1,0 +1,546 @@
+/* test-detect.c — the libapriltag wrapper: parity with libapriltag, border drop, families. */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include <apriltag/apriltag.h>
+#include <apriltag/tag36h11.h>
+
+#include "tagpose/tagpose.h"
+#include "tp-test-util.h"
+
+/* A small camera looking at 10 mm tags from 100 mm: tags ~60 px wide. */
+#define IMG_W 320
+#define IMG_H 240
+
+#define assert_near(a, b, tol) do { \
+    double a_ = (a), b_ = (b); \
+    if (!(fabs (a_ - b_) <= (tol))) \
+      fail_msg ("%s = %.17g, %s = %.17g, tolerance %g", #a, a_, #b, b_, (double) (tol)); \
+  } while (0)
+
+#define assert_error(err, dom, c) do { \
+    if ((err) == NULL || (err)->domain != (dom) || (err)->code != (c)) \
+      fail_msg ("expected error code %d, got %s", (int) (c), \
+          (err) ? (err)->message : "no error"); \
+  } while (0)
+
+static void
+small_camera (TpCamera *cam)
+{
+  tp_camera_init_pinhole (cam, IMG_W, IMG_H, 600, 600, 159.5, 119.5);
+}
+
+/* Renders a 1×@cols grid of 10 mm @family tags (ids from 3, 4 mm gaps) at x offset @x_mm,
+ * 100 mm away, slightly tilted, into @img (row stride @stride). */
+static void
+render_tags (const char *family, int cols, double x_mm, guint8 *img, int stride)
+{
+  TpCamera cam;
+  TpRenderParams rp;
+  TpPose pose;
+  GError *error = NULL;
+  TpLut *lut = tp_lut_new_grid (family, "mm", 1, cols, 10, 4, 3, &error);
+
+  assert_non_null (lut);
+  small_camera (&cam);
+  tp_render_params_init (&rp);
+  tp_pose_from_xyz_euler_deg (x_mm, 0, 100, 3, -4, 7, &pose);
+  assert_true (tp_render (lut, &cam, &pose, &rp, img, stride, &error));
+  assert_null (error);
+  tp_lut_free (lut);
+}
+
+/* True corners of tag @id of render_tags' 2-tag tag36h11 grid at @x_mm. */
+static void
+true_corners (int id, double x_mm, double corners[4][2])
+{
+  TpCamera cam;
+  TpPose pose;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 2, 10, 4, 3, NULL);
+  small_camera (&cam);
+  tp_pose_from_xyz_euler_deg (x_mm, 0, 100, 3, -4, 7, &pose);
+  tp_camera_project (&cam, &pose, tp_lut_find (lut, id)->corners[0], 4, corners[0]);
+  tp_lut_free (lut);
+}
+
+static GArray *
+new_detections (void)
+{
+  return g_array_new (FALSE, FALSE, sizeof (TpDetection));
+}
+
+/* Detects with libapriltag directly, with the settings of @p, on a private copy of @img
+ * (libapriltag may blur its input in place). */
+static zarray_t *
+direct_detect (const TpDetectorParams *p, const guint8 *img, apriltag_detector_t **td_out,
+    apriltag_family_t **fam_out)
+{
+  apriltag_detector_t *td = apriltag_detector_create ();
+  apriltag_family_t *fam = tag36h11_create ();
+  guint8 *copy = g_memdup2 (img, IMG_W * IMG_H);
+  image_u8_t im = { .width = IMG_W, .height = IMG_H, .stride = IMG_W, .buf = copy };
+
+  apriltag_detector_add_family_bits (td, fam, p->max_hamming);
+  td->quad_decimate = p->quad_decimate;
+  td->quad_sigma = p->quad_sigma;
+  td->nthreads = p->nthreads;
+  td->refine_edges = p->refine_edges;
+  td->decode_sharpening = p->decode_sharpening;
+  zarray_t *found = apriltag_detector_detect (td, &im);
+  g_free (copy);
+  *td_out = td;
+  *fam_out = fam;
+  return found;
+}
+
+/* ---- parity with libapriltag ------------------------------------------------------------ */
+
+static void
+test_parity (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H), *saved = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  const struct {
+    double qd, sigma;
+    gboolean refine;
+    int nt;
+  } settings[] = {
+    { 2, 0, TRUE, 1 }, { 1, 0, TRUE, 1 }, { 1, 0.8, TRUE, 1 }, { 1, -0.8, FALSE, 2 },
+    { 1.5, 0, FALSE, 1 }, { 3, 0.6, TRUE, 2 },
+  };
+
+  render_tags ("tag36h11", 2, -7, img, IMG_W);
+  memcpy (saved, img, IMG_W * IMG_H);
+  for (guint k = 0; k < G_N_ELEMENTS (settings); k++) {
+    TpDetectorParams p;
+    GError *error = NULL;
+    apriltag_detector_t *td;
+    apriltag_family_t *fam;
+    int n_dropped = -1;
+
+    tp_detector_params_init (&p);
+    p.quad_decimate = settings[k].qd;
+    p.quad_sigma = settings[k].sigma;
+    p.refine_edges = settings[k].refine;
+    p.nthreads = settings[k].nt;
+    TpDetector *det = tp_detector_new (&p, &error);
+    assert_null (error);
+    assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, &error));
+    assert_null (error);
+    assert_int_equal (n_dropped, 0);
+    /* The borrowed frame is not touched, even when libapriltag would blur it in place. */
+    assert_memory_equal (img, saved, IMG_W * IMG_H);
+
+    zarray_t *found = direct_detect (&p, img, &td, &fam);
+    assert_int_equal (out->len, zarray_size (found));
+    assert_int_equal (out->len, 2);
+    for (int i = 0; i < zarray_size (found); i++) {
+      apriltag_detection_t *ad;
+      const TpDetection *d = NULL;
+      zarray_get (found, i, &ad);
+      for (guint j = 0; j < out->len; j++)
+        if (g_array_index (out, TpDetection, j).id == ad->id)
+          d = &g_array_index (out, TpDetection, j);
+      assert_non_null (d);
+      assert_int_equal (d->hamming, ad->hamming);
+      assert_true (d->decision_margin == ad->decision_margin);
+      for (int c = 0; c < 4; c++) {
+        assert_near (d->corners[c][0], ad->p[c][0] - 0.5, 1e-9);
+        assert_near (d->corners[c][1], ad->p[c][1] - 0.5, 1e-9);
+      }
+      assert_near (d->center[0], ad->c[0] - 0.5, 1e-9);
+      assert_near (d->center[1], ad->c[1] - 0.5, 1e-9);
+      /* IMG_H maps the tag square to OpenCV pixels: corner c at (∓1, ±1) as libapriltag orders
+       * them, the centre at (0, 0). */
+      static const double sq[5][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 }, { 0, 0 } };
+      for (int c = 0; c < 5; c++) {
+        const double *h = d->H;
+        double w = h[6] * sq[c][0] + h[7] * sq[c][1] + h[8];
+        double u = (h[0] * sq[c][0] + h[1] * sq[c][1] + h[2]) / w;
+        double v = (h[3] * sq[c][0] + h[4] * sq[c][1] + h[5]) / w;
+        const double *want = c < 4 ? d->corners[c] : d->center;
+        assert_near (u, want[0], 1e-9);
+        assert_near (v, want[1], 1e-9);
+      }
+    }
+    apriltag_detections_destroy (found);
+    apriltag_detector_destroy (td);
+    tag36h11_destroy (fam);
+    tp_detector_free (det);
+  }
+  g_free (img);
+  g_free (saved);
+  g_array_free (out, TRUE);
+}
+
+/* The corners are where the tags are: within a tenth of a pixel of the projected corners. */
+static void
+test_corners_accurate (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  TpDetectorParams p;
+  TpDetector *det;
+
+  tp_detector_params_init (&p);
+  p.quad_decimate = 1;
+  det = tp_detector_new (&p, NULL);
+  render_tags ("tag36h11", 2, -7, img, IMG_W);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+  for (guint i = 0; i < out->len; i++) {
+    const TpDetection *d = &g_array_index (out, TpDetection, i);
+    double want[4][2];
+    true_corners (d->id, -7, want);
+    for (int c = 0; c < 4; c++)
+      assert_true (hypot (d->corners[c][0] - want[c][0], d->corners[c][1] - want[c][1]) < 0.1);
+  }
+  tp_detector_free (det);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+/* A row stride wider than the image detects the same tags; padding is not read as image. */
+static void
+test_stride (void **state)
+{
+  const int stride = IMG_W + 13;
+  guint8 *img = g_malloc (IMG_W * IMG_H), *padded = g_malloc (stride * IMG_H);
+  GArray *a = new_detections (), *b = new_detections ();
+  TpDetectorParams p;
+
+  tp_detector_params_init (&p);
+  TpDetector *det = tp_detector_new (&p, NULL);
+  render_tags ("tag36h11", 2, -7, img, IMG_W);
+  memset (padded, 0, stride * IMG_H);
+  for (int y = 0; y < IMG_H; y++)
+    memcpy (padded + y * stride, img + y * IMG_W, IMG_W);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, a, NULL, NULL));
+  assert_true (tp_detector_detect (det, padded, IMG_W, IMG_H, stride, b, NULL, NULL));
+  assert_int_equal (a->len, 2);
+  assert_int_equal (a->len, b->len);
+  assert_memory_equal (a->data, b->data, a->len * sizeof (TpDetection));
+  tp_detector_free (det);
+  g_free (img);
+  g_free (padded);
+  g_array_free (a, TRUE);
+  g_array_free (b, TRUE);
+}
+
+/* ---- border ------------------------------------------------------------------------------ */
+
+/* A tag cut by the left image edge: libapriltag still decodes it but fits its cut side to the
+ * edge, corners pixels off; the detector drops and counts it. */
+static void
+test_border_drop (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  TpDetectorParams p;
+  apriltag_detector_t *td;
+  apriltag_family_t *fam;
+  double want[4][2], worst = 0;
+  int n_dropped = -1;
+
+  tp_detector_params_init (&p);
+  p.quad_decimate = 1;
+  render_tags ("tag36h11", 2, -14.75, img, IMG_W);
+  true_corners (3, -14.75, want);
+  assert_true (want[0][0] < -4);   /* corner 0 lies off the image */
+
+  zarray_t *found = direct_detect (&p, img, &td, &fam);
+  for (int i = 0; i < zarray_size (found); i++) {
+    apriltag_detection_t *ad;
+    zarray_get (found, i, &ad);
+    if (ad->id != 3)
+      continue;
+    for (int c = 0; c < 4; c++)
+      worst = MAX (worst, hypot (ad->p[c][0] - 0.5 - want[c][0], ad->p[c][1] - 0.5 - want[c][1]));
+  }
+  print_message ("cut tag: libapriltag's corners up to %.2f px off\n", worst);
+  assert_true (worst > 2);
+  apriltag_detections_destroy (found);
+  apriltag_detector_destroy (td);
+  tag36h11_destroy (fam);
+
+  TpDetector *det = tp_detector_new (&p, NULL);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
+  assert_int_equal (n_dropped, 1);
+  assert_int_equal (out->len, 1);
+  assert_int_equal (g_array_index (out, TpDetection, 0).id, 4);
+
+  /* Without a border margin the cut tag comes through. */
+  p.border_px = 0;
+  assert_true (tp_detector_set_params (det, &p, NULL));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
+  assert_int_equal (n_dropped, 0);
+  assert_int_equal (out->len, 2);
+  tp_detector_free (det);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+/* The margin is the distance from a corner to the outer edge of the pixel grid (-0.5 px). */
+static void
+test_border_threshold (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  TpDetectorParams p;
+  double edge = INFINITY;
+  int n_dropped;
+
+  tp_detector_params_init (&p);
+  p.quad_decimate = 1;
+  p.border_px = 0;
+  render_tags ("tag36h11", 2, -13.5, img, IMG_W);   /* tag 3 about 3 px from the left edge */
+  TpDetector *det = tp_detector_new (&p, NULL);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+  for (guint i = 0; i < out->len; i++)
+    for (int c = 0; c < 4; c++)
+      edge = MIN (edge, g_array_index (out, TpDetection, i).corners[c][0] + 0.5);
+  assert_true (edge > 1 && edge < 6);
+
+  p.border_px = edge + 0.01;
+  assert_true (tp_detector_set_params (det, &p, NULL));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
+  assert_int_equal (n_dropped, 1);
+  assert_int_equal (out->len, 1);
+  p.border_px = edge - 0.01;
+  assert_true (tp_detector_set_params (det, &p, NULL));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
+  assert_int_equal (n_dropped, 0);
+  assert_int_equal (out->len, 2);
+  tp_detector_free (det);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+/* Detections below the minimum decision margin are dropped (not counted as border drops). */
+static void
+test_min_margin (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  TpDetectorParams p;
+  float lowest = INFINITY;
+  int n_dropped;
+
+  tp_detector_params_init (&p);
+  render_tags ("tag36h11", 2, -7, img, IMG_W);
+  TpDetector *det = tp_detector_new (&p, NULL);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+  for (guint i = 0; i < out->len; i++)
+    lowest = MIN (lowest, g_array_index (out, TpDetection, i).decision_margin);
+  assert_true (lowest > 10);
+  p.min_margin = lowest + 0.5;
+  assert_true (tp_detector_set_params (det, &p, NULL));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
+  assert_int_equal (out->len, 1);
+  assert_int_equal (n_dropped, 0);
+  tp_detector_free (det);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+/* ---- families ---------------------------------------------------------------------------- */
+
+/* Every family name creates its family: a rendered tag of that family is found. */
+static void
+test_all_families (void **state)
+{
+  const char *const *names = tp_detector_family_names ();
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  int n = 0;
+
+  for (; names[n] != NULL; n++) {
+    TpDetectorParams p;
+    GError *error = NULL;
+    tp_detector_params_init (&p);
+    p.family = names[n];
+    p.max_hamming = 0;   /* the big families' hamming-2 tables take gigabytes */
+    p.quad_decimate = 1;
+    TpDetector *det = tp_detector_new (&p, &error);
+    assert_null (error);
+    render_tags (names[n], 1, 0, img, IMG_W);
+    assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, &error));
+    if (out->len != 1 || g_array_index (out, TpDetection, 0).id != 3)
+      fail_msg ("%s: %u detections", names[n], out->len);
+    assert_string_equal (tp_detector_get_params (det)->family, names[n]);
+    tp_detector_free (det);
+  }
+  assert_int_equal (n, 9);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+static void
+test_family_switch (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *out = new_detections ();
+  TpDetectorParams p;
+  GError *error = NULL;
+  char *name = g_strdup ("tag25h9");
+
+  tp_detector_params_init (&p);
+  TpDetector *det = tp_detector_new (&p, &error);
+  render_tags ("tag25h9", 2, -7, img, IMG_W);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 0);
+
+  /* The detector keeps its own copy of the family name. */
+  p.family = name;
+  p.quad_decimate = 1;
+  assert_true (tp_detector_set_params (det, &p, &error));
+  g_free (name);
+  assert_string_equal (tp_detector_get_params (det)->family, "tag25h9");
+  assert_true (tp_detector_get_params (det)->quad_decimate == 1);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+
+  /* An unknown family fails and leaves the settings as they were. */
+  p.family = "tag99h1";
+  p.quad_decimate = 3;
+  assert_false (tp_detector_set_params (det, &p, &error));
+  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  assert_non_null (strstr (error->message, "tag99h1"));
+  g_clear_error (&error);
+  assert_string_equal (tp_detector_get_params (det)->family, "tag25h9");
+  assert_true (tp_detector_get_params (det)->quad_decimate == 1);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+
+  /* Numeric changes keep the family; a different max hamming still finds the tags. */
+  p.family = "tag25h9";
+  p.max_hamming = 1;
+  p.decode_sharpening = 0.5;
+  assert_true (tp_detector_set_params (det, &p, &error));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 2);
+  assert_int_equal (tp_detector_get_params (det)->max_hamming, 1);
+
+  /* And back. */
+  p.family = "tag36h11";
+  assert_true (tp_detector_set_params (det, &p, &error));
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
+  assert_int_equal (out->len, 0);
+  tp_detector_free (det);
+  g_free (img);
+  g_array_free (out, TRUE);
+}
+
+/* ---- settings and bad input -------------------------------------------------------------- */
+
+static void
+test_params_init (void **state)
+{
+  TpDetectorParams p;
+  tp_detector_params_init (&p);
+  assert_string_equal (p.family, "tag36h11");
+  assert_true (p.quad_decimate == 2 && p.nthreads == 1 && p.quad_sigma == 0);
+  assert_true (p.refine_edges && p.decode_sharpening == 0.25 && p.max_hamming == 2);
+  assert_true (p.min_margin == 0 && p.border_px == 4);
+}
+
+static void
+test_bad_params (void **state)
+{
+  TpDetectorParams p;
+  GError *error = NULL;
+  const struct {
+    int field;
+    double value;
+  } bad[] = {
+    { 0, 0.5 }, { 1, 0 }, { 2, NAN }, { 3, -0.1 }, { 4, 4 }, { 4, -1 }, { 5, NAN }, { 6, -1 },
+    { 6, INFINITY },
+  };
+
+  for (guint i = 0; i < G_N_ELEMENTS (bad); i++) {
+    tp_detector_params_init (&p);
+    switch (bad[i].field) {
+      case 0: p.quad_decimate = bad[i].value; break;
+      case 1: p.nthreads = (int) bad[i].value; break;
+      case 2: p.quad_sigma = bad[i].value; break;
+      case 3: p.decode_sharpening = bad[i].value; break;
+      case 4: p.max_hamming = (int) bad[i].value; break;
+      case 5: p.min_margin = bad[i].value; break;
+      case 6: p.border_px = bad[i].value; break;
+    }
+    assert_null (tp_detector_new (&p, &error));
+    assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+    g_clear_error (&error);
+  }
+  tp_detector_params_init (&p);
+  p.family = NULL;
+  assert_null (tp_detector_new (&p, &error));
+  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  g_clear_error (&error);
+}
+
+static void
+test_bad_image (void **state)
+{
+  TpDetectorParams p;
+  GError *error = NULL;
+  guint8 img[16 * 16];
+  GArray *out = new_detections ();
+  TpDetection junk = { .id = 1 };
+  int n_dropped = 7;
+
+  memset (img, 255, sizeof img);
+  tp_detector_params_init (&p);
+  TpDetector *det = tp_detector_new (&p, &error);
+  assert_non_null (det);
+
+  const struct {
+    const guint8 *data;
+    int w, h, stride;
+  } bad[] = {
+    { NULL, 16, 16, 16 }, { img, 7, 16, 16 }, { img, 16, 7, 16 }, { img, 16, 16, 15 },
+  };
+  for (guint i = 0; i < G_N_ELEMENTS (bad); i++) {
+    g_array_append_val (out, junk);
+    assert_false (tp_detector_detect (det, bad[i].data, bad[i].w, bad[i].h, bad[i].stride, out,
+            &n_dropped, &error));
+    assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+    g_clear_error (&error);
+    assert_int_equal (out->len, 0);
+    assert_int_equal (n_dropped, 0);
+  }
+  /* The smallest image accepted; nothing in it. */
+  assert_true (tp_detector_detect (det, img, 8, 8, 16, out, NULL, &error));
+  assert_null (error);
+  assert_int_equal (out->len, 0);
+  tp_detector_free (det);
+  tp_detector_free (NULL);
+  g_array_free (out, TRUE);
+}
+
+int
+main (void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test (test_parity),
+    cmocka_unit_test (test_corners_accurate),
+    cmocka_unit_test (test_stride),
+    cmocka_unit_test (test_border_drop),
+    cmocka_unit_test (test_border_threshold),
+    cmocka_unit_test (test_min_margin),
+    cmocka_unit_test (test_all_families),
+    cmocka_unit_test (test_family_switch),
+    cmocka_unit_test (test_params_init),
+    cmocka_unit_test (test_bad_params),
+    cmocka_unit_test (test_bad_image),
+  };
+  return cmocka_run_group_tests (tests, NULL, NULL);
+}

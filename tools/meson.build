@@ -1,0 +1,23 @@
+# Command-line programs over libtagpose.
+tool_names = [
+  'tagpose-render',
+  'tagpose-score',
+  'tagpose-bench',
+]
+tools = {}
+foreach t : tool_names
+  if fs.exists(t + '.c')
+    tools += { t : executable(t, t + '.c',
+      dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep],
+      install : true) }
+  endif
+endforeach
+
+if 'tagpose-bench' in tools
+  # `meson test -C build --benchmark` prints the frame rates; it needs the uninstalled plugin.
+  bench_env = environment()
+  bench_env.set('GST_PLUGIN_PATH', meson.project_build_root() / 'plugins')
+  bench_env.set('GST_REGISTRY', meson.project_build_root() / 'registry-bench.bin')
+  bench_env.set('TAGPOSE_DATA_DIR', datadir)
+  benchmark('pipeline-fps', tools['tagpose-bench'], env : bench_env, timeout : 1800, verbose : true)
+endif
