@@ -225,7 +225,16 @@ test_stride (void **state)
   assert_true (tp_detector_detect (det, padded, IMG_W, IMG_H, stride, b, NULL, NULL));
   assert_int_equal (a->len, 2);
   assert_int_equal (a->len, b->len);
-  assert_memory_equal (a->data, b->data, a->len * sizeof (TpDetection));
+  for (guint i = 0; i < a->len; i++) {
+    /* field by field: the struct has padding bytes that are not part of the result */
+    const TpDetection *da = &g_array_index (a, TpDetection, i), *db = &g_array_index (b, TpDetection, i);
+    assert_int_equal (da->id, db->id);
+    assert_int_equal (da->hamming, db->hamming);
+    assert_true (da->decision_margin == db->decision_margin);
+    assert_memory_equal (da->center, db->center, sizeof da->center);
+    assert_memory_equal (da->corners, db->corners, sizeof da->corners);
+    assert_memory_equal (da->H, db->H, sizeof da->H);
+  }
   tp_detector_free (det);
   g_free (img);
   g_free (padded);
