@@ -34,5 +34,8 @@ for cfg in "joint sqpnp" "per-tag apriltag"; do
     ! pnp tag-lut="$here/data/h811.lut" camera="$here/data/h811-camera.yml" mode=$mode solver=$solver \
     ! madfuse \
     ! posesink location="$csv"
+  echo "-- poses (array in camera; mm, degrees): $csv"
+  cut -d, -f1,3-10 "$csv" | column -t -s,
+  echo "-- error against ground truth:"
   run tagpose-score "$csv" "$out/truth.csv"
 done

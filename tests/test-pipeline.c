@@ -4,7 +4,8 @@
  * poses (x, y ±5 mm, z ±2 mm about home, rx, ry ±5°, rz ±20°), with sensor noise, and written as
  * PNG. Each solver in both modes then runs
  *   multifilesrc ! pngdec ! apriltagdetect quad-decimate=2 ! pnp ! madfuse ! posesink
- * and tagpose-score checks the poses against the ground truth with the limits below. A pad probe
+ * and tagpose-score checks the poses against the ground truth with the limits below (the issue's
+ * acceptance figures for joint sqpnp and per-tag apriltag, applied to every solver). A pad probe
  * checks that no tag cut by the image border reaches a pose.
  */
 #include <stdarg.h>
@@ -184,26 +185,44 @@ run_and_score (const char *solver, const char *mode, const char *limits)
   g_free (csv);
 }
 
-/* The acceptance figures. */
-static void
-test_joint_sqpnp (void **state)
-{
-  run_and_score ("sqpnp", "joint", "--max-xy-um 1 --max-z-um 5 --max-rxy-deg 0.03 --max-rz-deg 0.003");
-}
+/* The acceptance limits: joint solves (all corners of all tags in one solve) and per-tag solves
+ * fused by madfuse. Every solver is held to the same limits of its mode. */
+#define JOINT_LIMITS "--max-xy-um 1 --max-z-um 5 --max-rxy-deg 0.03 --max-rz-deg 0.003"
+#define PER_TAG_LIMITS "--max-xy-um 3 --max-z-um 30 --max-rxy-deg 0.3 --max-rz-deg 0.01"
 
-static void
-test_per_tag_apriltag (void **state)
-{
-  run_and_score ("apriltag", "per-tag", "--max-xy-um 3 --max-z-um 30 --max-rxy-deg 0.3 --max-rz-deg 0.01");
-}
+#define PIPELINE_TEST(name, solver, mode, limits) \
+  static void name (void **state) { run_and_score (solver, mode, limits); }
+
+PIPELINE_TEST (test_joint_apriltag, "apriltag", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_joint_sqpnp, "sqpnp", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_joint_epnp, "epnp", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_joint_ippe, "ippe", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_joint_ippe_square, "ippe-square", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_joint_iterative, "iterative", "joint", JOINT_LIMITS)
+PIPELINE_TEST (test_per_tag_apriltag, "apriltag", "per-tag", PER_TAG_LIMITS)
+PIPELINE_TEST (test_per_tag_sqpnp, "sqpnp", "per-tag", PER_TAG_LIMITS)
+PIPELINE_TEST (test_per_tag_epnp, "epnp", "per-tag", PER_TAG_LIMITS)
+PIPELINE_TEST (test_per_tag_ippe, "ippe", "per-tag", PER_TAG_LIMITS)
+PIPELINE_TEST (test_per_tag_ippe_square, "ippe-square", "per-tag", PER_TAG_LIMITS)
+PIPELINE_TEST (test_per_tag_iterative, "iterative", "per-tag", PER_TAG_LIMITS)
 
 int
 main (void)
 {
   gst_init (NULL, NULL);
   const struct CMUnitTest tests[] = {
+    cmocka_unit_test (test_joint_apriltag),
     cmocka_unit_test (test_joint_sqpnp),
+    cmocka_unit_test (test_joint_epnp),
+    cmocka_unit_test (test_joint_ippe),
+    cmocka_unit_test (test_joint_ippe_square),
+    cmocka_unit_test (test_joint_iterative),
     cmocka_unit_test (test_per_tag_apriltag),
+    cmocka_unit_test (test_per_tag_sqpnp),
+    cmocka_unit_test (test_per_tag_epnp),
+    cmocka_unit_test (test_per_tag_ippe),
+    cmocka_unit_test (test_per_tag_ippe_square),
+    cmocka_unit_test (test_per_tag_iterative),
   };
   return cmocka_run_group_tests (tests, setup_frames, teardown_frames);
 }
