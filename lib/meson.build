@@ -14,6 +14,7 @@ tagpose_headers = files(
 
 tagpose_source_names = [
   'tp-error.c',
+  'tp-family.c',         # libapriltag's families by name (internal)
   'tp-pose.c',
   'tp-camera.c',
   'tp-camera-cv.cpp',   # cv::FileStorage bridge

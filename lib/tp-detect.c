@@ -7,48 +7,20 @@
 #include <string.h>
 
 #include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-#include <apriltag/tagCircle21h7.h>
-#include <apriltag/tagCircle49h12.h>
-#include <apriltag/tagCustom48h12.h>
-#include <apriltag/tagStandard41h12.h>
-#include <apriltag/tagStandard52h13.h>
+#include "tp-family.h"
 
 /* Smallest image libapriltag is asked to work on, px per side. */
 #define TP_DETECT_MIN_SIZE 8
 
-typedef struct {
-  const char *name;
-  apriltag_family_t *(*create) (void);
-  void (*destroy) (apriltag_family_t *fam);
-} TpFamilyEntry;
-
-static const TpFamilyEntry tp_families[] = {
-  { "tag16h5", tag16h5_create, tag16h5_destroy },
-  { "tag25h9", tag25h9_create, tag25h9_destroy },
-  { "tag36h10", tag36h10_create, tag36h10_destroy },
-  { "tag36h11", tag36h11_create, tag36h11_destroy },
-  { "tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy },
-  { "tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy },
-  { "tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy },
-  { "tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy },
-  { "tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy },
-};
-
-static const char *const tp_family_names[] = {
-  "tag16h5", "tag25h9", "tag36h10", "tag36h11", "tagCircle21h7", "tagCircle49h12",
-  "tagCustom48h12", "tagStandard41h12", "tagStandard52h13", NULL
-};
-
-G_STATIC_ASSERT (G_N_ELEMENTS (tp_families) + 1 == G_N_ELEMENTS (tp_family_names));
+/* Largest decode table a detector may build. libapriltag's table grows with the square of the
+ * code length per corrected bit: max-hamming 2 costs 36 MB for tag36h11 but 7.5 GB for
+ * tagCircle49h12. */
+#define TP_DECODE_TABLE_BUDGET (256u << 20)
 
 struct _TpDetector {
   TpDetectorParams params;        /* params.family points to family_name */
   char *family_name;              /* owned */
-  const TpFamilyEntry *entry;     /* static */
+  const TpFamily *entry;     /* static */
   apriltag_family_t *family;      /* owned, registered in td */
   apriltag_detector_t *td;        /* owned */
   guint8 *scratch;                /* copy of the frame when libapriltag would blur it in place */
@@ -72,23 +44,30 @@ tp_detector_params_init (TpDetectorParams *p)
 const char *const *
 tp_detector_family_names (void)
 {
-  return tp_family_names;
+  return tp_family_names ();
 }
 
-static const TpFamilyEntry *
-find_family (const char *name)
+int
+tp_detector_max_hamming_for (const char *family)
 {
-  for (guint i = 0; i < G_N_ELEMENTS (tp_families); i++)
-    if (strcmp (tp_families[i].name, name) == 0)
-      return &tp_families[i];
-  return NULL;
+  const TpFamily *entry = tp_family_find (family);
+  apriltag_family_t *fam;
+  int h = 0;
+
+  if (entry == NULL)
+    return -1;
+  fam = entry->create ();
+  while (h < 3 && tp_family_decode_table_bytes (fam, h + 1) <= TP_DECODE_TABLE_BUDGET)
+    h++;
+  entry->destroy (fam);
+  return h;
 }
 
 static gboolean
-check_params (const TpDetectorParams *p, const TpFamilyEntry **entry, GError **error)
+check_params (const TpDetectorParams *p, const TpFamily **entry, GError **error)
 {
-  if (p->family == NULL || (*entry = find_family (p->family)) == NULL) {
-    char *known = g_strjoinv (", ", (char **) tp_family_names);
+  if (p->family == NULL || (*entry = tp_family_find (p->family)) == NULL) {
+    char *known = tp_family_list ();
     g_set_error (error, TP_ERROR, TP_ERROR_NOT_FOUND,
         "family: unknown AprilTag family '%s' (known: %s)",
         p->family ? p->family : "(null)", known);
@@ -135,12 +114,22 @@ check_params (const TpDetectorParams *p, const TpFamilyEntry **entry, GError **e
 /* A libapriltag detector with @entry's family registered for @max_hamming corrected bits.
  * The decode table of the family is built here, and is large for big families. */
 static apriltag_detector_t *
-build_detector (const TpFamilyEntry *entry, int max_hamming, apriltag_family_t **family,
+build_detector (const TpFamily *entry, int max_hamming, apriltag_family_t **family,
     GError **error)
 {
-  apriltag_detector_t *td = apriltag_detector_create ();
   apriltag_family_t *fam = entry->create ();
+  apriltag_detector_t *td;
+  guint64 bytes = tp_family_decode_table_bytes (fam, max_hamming);
 
+  if (bytes > TP_DECODE_TABLE_BUDGET) {
+    g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG,
+        "max-hamming: %d for %s needs a %.1f GB decode table (limit %u MB); use at most %d",
+        max_hamming, entry->name, bytes / 1e9, TP_DECODE_TABLE_BUDGET >> 20,
+        tp_detector_max_hamming_for (entry->name));
+    entry->destroy (fam);
+    return NULL;
+  }
+  td = apriltag_detector_create ();
   errno = 0;
   apriltag_detector_add_family_bits (td, fam, max_hamming);
   if (errno == ENOMEM) {
@@ -192,7 +181,7 @@ tp_detector_new (const TpDetectorParams *params, GError **error)
 gboolean
 tp_detector_set_params (TpDetector *det, const TpDetectorParams *params, GError **error)
 {
-  const TpFamilyEntry *entry = NULL;
+  const TpFamily *entry = NULL;
 
   g_return_val_if_fail (det != NULL && params != NULL, FALSE);
 

@@ -1,6 +1,7 @@
 /* tp-lut.c — the tag look-up table: building, loading, saving (format: docs/LUT-FORMAT.md). */
 #include "tp-lut.h"
 #include "tp-error.h"
+#include "tp-family.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -27,12 +28,6 @@ static const struct {
   { "um", 1e-3 },
   { "m", 1e3 },
   { "in", 25.4 },
-};
-
-/* The families libapriltag 3 ships (its tag*_create functions). */
-static const char *const families[] = {
-  "tag16h5", "tag25h9", "tag36h10", "tag36h11", "tagCircle21h7", "tagCircle49h12",
-  "tagCustom48h12", "tagStandard41h12", "tagStandard52h13",
 };
 
 /* ---- small vector helpers ---- */
@@ -87,32 +82,13 @@ unit_in_mm (const char *unit)
   return 0.0;
 }
 
-static gboolean
-family_is_known (const char *family)
-{
-  for (guint i = 0; i < G_N_ELEMENTS (families); i++)
-    if (g_strcmp0 (family, families[i]) == 0)
-      return TRUE;
-  return FALSE;
-}
-
-/* "tag16h5, tag25h9, ...", for error messages. g_free() the result. */
-static char *
-families_list (void)
-{
-  GString *list = g_string_new (NULL);
-  for (guint i = 0; i < G_N_ELEMENTS (families); i++)
-    g_string_append_printf (list, "%s%s", i ? ", " : "", families[i]);
-  return g_string_free (list, FALSE);
-}
-
 TpLut *
 tp_lut_new (const char *family, const char *unit, GError **error)
 {
   TpLut *lut;
 
-  if (!family_is_known (family)) {
-    char *list = families_list ();
+  if (tp_family_find (family) == NULL) {
+    char *list = tp_family_list ();
     g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG,
         "unknown AprilTag family '%s' (libapriltag has %s)", family ? family : "(null)", list);
     g_free (list);
@@ -578,8 +554,8 @@ parse_key (Loader *ld, const Fields *f, GError **error)
         slot == &ld->name ? "a name" : "exactly one value");
     return FALSE;
   }
-  if (slot == &ld->family && !family_is_known (f->field[1])) {
-    char *list = families_list ();
+  if (slot == &ld->family && tp_family_find (f->field[1]) == NULL) {
+    char *list = tp_family_list ();
     parse_error (ld, error, "unknown family '%s' (libapriltag has %s)", f->field[1], list);
     g_free (list);
     return FALSE;

@@ -33,17 +33,9 @@
 #include <string.h>
 
 #include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-#include <apriltag/tagCircle21h7.h>
-#include <apriltag/tagCircle49h12.h>
-#include <apriltag/tagCustom48h12.h>
-#include <apriltag/tagStandard41h12.h>
-#include <apriltag/tagStandard52h13.h>
 
 #include "tp-error.h"
+#include "tp-family.h"
 
 /* Labels of a point: >= 0 is a module, tag_index · LABEL_STRIDE + row · total_width + col. */
 #define LABEL_PLATE (-1)
@@ -56,24 +48,6 @@
 #define PARALLAX_SAMPLES 17       /* per image axis, when estimating the steepest ray */
 #define MAX_BLUR_SIGMA_PX 100.0
 #define BLUR_RADIUS_SIGMAS 4.0
-
-typedef struct {
-  const char *name;
-  apriltag_family_t *(*create) (void);
-  void (*destroy) (apriltag_family_t *family);
-} FamilyEntry;
-
-static const FamilyEntry families[] = {
-  { "tag16h5", tag16h5_create, tag16h5_destroy },
-  { "tag25h9", tag25h9_create, tag25h9_destroy },
-  { "tag36h10", tag36h10_create, tag36h10_destroy },
-  { "tag36h11", tag36h11_create, tag36h11_destroy },
-  { "tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy },
-  { "tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy },
-  { "tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy },
-  { "tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy },
-  { "tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy },
-};
 
 /* One tag as the renderer sees it. */
 typedef struct {
@@ -122,15 +96,6 @@ tp_render_params_init (TpRenderParams *p)
   p->exposure = 1.0;
   p->noise_sigma = 0.0;
   p->seed = 0;
-}
-
-static const FamilyEntry *
-find_family (const char *name)
-{
-  for (guint i = 0; name != NULL && i < G_N_ELEMENTS (families); i++)
-    if (strcmp (families[i].name, name) == 0)
-      return &families[i];
-  return NULL;
 }
 
 /* Chebyshev distance from (x, y) to a box, 0 inside. */
@@ -802,7 +767,7 @@ gboolean
 tp_render (const TpLut *lut, const TpCamera *cam, const TpPose *array_in_camera,
     const TpRenderParams *params, guint8 *out, int stride, GError **error)
 {
-  const FamilyEntry *entry;
+  const TpFamily *entry;
   apriltag_family_t *family;
   GHashTable *levels;
   Scene scene = { 0 };
@@ -810,7 +775,7 @@ tp_render (const TpLut *lut, const TpCamera *cam, const TpPose *array_in_camera,
 
   if (!check_args (lut, cam, array_in_camera, params, out, stride, error))
     return FALSE;
-  entry = find_family (lut->family);
+  entry = tp_family_find (lut->family);
   if (entry == NULL) {
     g_set_error (error, TP_ERROR, TP_ERROR_NOT_FOUND, "render: unknown AprilTag family '%s'",
         lut->family ? lut->family : "(none)");

@@ -212,6 +212,22 @@ gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
 
 /* ---- Streaming ---- */
 
+/* Large families cannot afford libapriltag's decode table at the default max-hamming (7.5 GB for
+ * tagCircle49h12 at 2): lower it to what fits, and say so, rather than fail. */
+static void
+clamp_max_hamming (GstTagposeApriltagDetect * self, TpDetectorParams * settings)
+{
+  int limit = tp_detector_max_hamming_for (settings->family);
+
+  if (limit >= 0 && settings->max_hamming > limit) {
+    GST_ELEMENT_WARNING (self, LIBRARY, SETTINGS,
+        ("max-hamming %d is too large for family %s; using %d.", settings->max_hamming,
+            settings->family, limit),
+        ("libapriltag's decode table would exceed the detector's memory budget"));
+    settings->max_hamming = limit;
+  }
+}
+
 static gboolean
 gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
 {
@@ -224,6 +240,7 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
   self->settings_changed = FALSE;
   GST_OBJECT_UNLOCK (self);
 
+  clamp_max_hamming (self, &settings);
   self->detector = tp_detector_new (&settings, &error);
   if (self->detector == NULL) {
     GST_ELEMENT_ERROR (self, LIBRARY, SETTINGS,
@@ -298,6 +315,8 @@ apply_settings (GstTagposeApriltagDetect * self)
   self->settings_changed = FALSE;
   GST_OBJECT_UNLOCK (self);
 
+  if (changed)
+    clamp_max_hamming (self, &settings);
   if (changed && !tp_detector_set_params (self->detector, &settings, &error)) {
     GST_ELEMENT_WARNING (self, LIBRARY, SETTINGS,
         ("Could not apply the new detector settings; keeping the previous ones."),

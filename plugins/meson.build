@@ -13,7 +13,12 @@ foreach s : plugin_source_names
   endif
 endforeach
 
-plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
+# Installed where GStreamer looks (its pkg-config pluginsdir) unless told otherwise.
+plugins_install_dir = get_option('gst_plugins_dir')
+if plugins_install_dir == ''
+  plugins_install_dir = gst_dep.get_variable(pkgconfig : 'pluginsdir',
+    default_value : get_option('prefix') / get_option('libdir') / 'gstreamer-1.0')
+endif
 
 gsttagpose = shared_module('gsttagpose', plugin_sources,
   c_args : ['-DPACKAGE="tagpose"', '-DVERSION="@0@"'.format(meson.project_version()),

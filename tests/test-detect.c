@@ -535,6 +535,35 @@ test_bad_image (void **state)
   g_array_free (out, TRUE);
 }
 
+/* libapriltag's decode table is bounded: too large a max-hamming for a big family is refused
+ * with a message naming the setting, and the advertised limit works. */
+static void
+test_hamming_budget (void **state)
+{
+  TpDetectorParams p;
+  GError *error = NULL;
+
+  assert_int_equal (tp_detector_max_hamming_for ("tag36h11"), 2);
+  assert_int_equal (tp_detector_max_hamming_for ("tagCircle49h12"), 1);
+  assert_int_equal (tp_detector_max_hamming_for ("tagStandard52h13"), 1);
+  assert_int_equal (tp_detector_max_hamming_for ("no-such-family"), -1);
+
+  tp_detector_params_init (&p);
+  p.family = "tagCircle49h12";
+  p.max_hamming = 2;
+  assert_null (tp_detector_new (&p, &error));
+  assert_non_null (error);
+  assert_non_null (strstr (error->message, "max-hamming: 2 for tagCircle49h12"));
+  assert_non_null (strstr (error->message, "use at most 1"));
+  g_clear_error (&error);
+
+  p.max_hamming = 1;
+  TpDetector *det = tp_detector_new (&p, &error);
+  assert_non_null (det);
+  assert_null (error);
+  tp_detector_free (det);
+}
+
 int
 main (void)
 {
@@ -542,6 +571,7 @@ main (void)
     cmocka_unit_test (test_parity),
     cmocka_unit_test (test_corners_accurate),
     cmocka_unit_test (test_stride),
+    cmocka_unit_test (test_hamming_budget),
     cmocka_unit_test (test_border_drop),
     cmocka_unit_test (test_border_threshold),
     cmocka_unit_test (test_min_margin),

@@ -46,6 +46,10 @@ typedef struct _TpDetector TpDetector;
 /* Names of all families libapriltag ships, NULL-terminated, static. */
 const char *const *tp_detector_family_names (void);
 
+/* The largest max_hamming whose libapriltag decode table for @family fits the detector's memory
+ * budget (256 MB): 2 for tag36h11, 1 for the 48- to 52-bit families. -1 for an unknown family. */
+int tp_detector_max_hamming_for (const char *family);
+
 /* Creates a detector; fails with an error naming the family if it is unknown.
  * Free with tp_detector_free(). */
 TpDetector *tp_detector_new (const TpDetectorParams *params, GError **error);

@@ -1,0 +1,28 @@
+/* tp-family.h — libapriltag's tag families by name (internal to libtagpose). */
+#pragma once
+
+#include <glib.h>
+#include <apriltag/apriltag.h>
+
+G_BEGIN_DECLS
+
+/* One family libapriltag ships. Static. */
+typedef struct {
+  const char *name;                                   /* e.g. "tag36h11" */
+  apriltag_family_t *(*create) (void);                /* new family, free with destroy */
+  void (*destroy) (apriltag_family_t *family);
+} TpFamily;
+
+/* The family called @name, or NULL. Static. */
+G_GNUC_INTERNAL const TpFamily *tp_family_find (const char *name);
+
+/* Names of all families, NULL-terminated, static. */
+G_GNUC_INTERNAL const char *const *tp_family_names (void);
+
+/* "tag16h5, tag25h9, ...", for error messages. g_free() it. */
+G_GNUC_INTERNAL char *tp_family_list (void);
+
+/* Bytes of the decode table libapriltag builds for @family at @max_hamming corrected bits. */
+G_GNUC_INTERNAL guint64 tp_family_decode_table_bytes (const apriltag_family_t *family, int max_hamming);
+
+G_END_DECLS
