@@ -25,6 +25,10 @@ gobject_dep = dependency('gobject-2.0')
 apriltag_dep = dependency('apriltag', version : '>= 3.1')
 opencv_dep = dependency('opencv4', version : '>= 4.5')
 png_dep = dependency('libpng')
+cairo_dep = dependency('cairo')
+# Debian ships Ceres with a CMake package only.
+ceres_dep = dependency('Ceres', method : 'cmake', modules : ['Ceres::ceres'])
+aravis_dep = dependency('aravis-0.8', version : '>= 0.8.20')
 threads_dep = dependency('threads')
 
 gst_dep = dependency('gstreamer-1.0', version : '>= 1.20')

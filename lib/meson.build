@@ -1,32 +1,55 @@
 # libtagpose: detection, LUT, camera, PnP, fusion, pose maths, rendering. No GStreamer.
-tagpose_headers = files(
-  'tagpose/tagpose.h',
-  'tagpose/tp-error.h',
-  'tagpose/tp-pose.h',
-  'tagpose/tp-camera.h',
-  'tagpose/tp-detect.h',
-  'tagpose/tp-lut.h',
-  'tagpose/tp-pnp.h',
-  'tagpose/tp-fusion.h',
-  'tagpose/tp-render.h',
-  'tagpose/tp-posecsv.h',
-)
+# Every module is a header in tagpose/ and a source here (C, or a small C++ bridge to
+# OpenCV or Ceres behind a C API).
+tagpose_header_names = [
+  'tagpose.h',
+  'tp-error.h',
+  'tp-pose.h',
+  'tp-camera.h',
+  'tp-detect.h',
+  'tp-refine.h',
+  'tp-lut.h',
+  'tp-pnp.h',
+  'tp-fusion.h',
+  'tp-render.h',
+  'tp-posecsv.h',
+  'tp-trajectory.h',
+  'tp-design.h',
+  'tp-arraydoc.h',
+  'tp-calib.h',
+  'tp-steps.h',
+  'tp-plot.h',
+]
+tagpose_headers = []
+foreach h : tagpose_header_names
+  if fs.exists('tagpose' / h)
+    tagpose_headers += files('tagpose' / h)
+  endif
+endforeach
 
 tagpose_source_names = [
   'tp-error.c',
   'tp-family.c',         # libapriltag's families by name (internal)
   'tp-pose.c',
   'tp-camera.c',
-  'tp-camera-cv.cpp',   # cv::FileStorage bridge
+  'tp-camera-cv.cpp',    # cv::FileStorage bridge
   'tp-detect.c',
   'tp-refine.c',         # sub-pixel corner refinement
   'tp-lut.c',
   'tp-pnp.c',
-  'tp-pnp-cv.cpp',      # OpenCV solvePnP bridge
+  'tp-pnp-cv.cpp',       # OpenCV solvePnP bridge
   'tp-fusion.c',
   'tp-render.c',
   'tp-png.c',
   'tp-posecsv.c',
+  'tp-trajectory.c',     # staircases, sines, pose lists (render, fake camera)
+  'tp-design.c',         # paper eqs. 3-10: sizing camera, lens and array
+  'tp-arraydoc.c',       # printable SVG/PDF of a tag array (cairo)
+  'tp-calib.c',          # camera and array calibration (driver, eq. 17)
+  'tp-calib-cv.cpp',     # cv::calibrateCamera bridge
+  'tp-calib-ceres.cpp',  # Ceres bundle refinement bridge
+  'tp-steps.c',          # minimal incremental motion, eqs. 19-23
+  'tp-plot.c',           # PNG plots (cairo)
 ]
 tagpose_sources = []
 foreach s : tagpose_source_names
@@ -39,7 +62,7 @@ tagpose_inc = include_directories('.', 'tagpose')
 
 libtagpose = shared_library('tagpose', tagpose_sources,
   include_directories : tagpose_inc,
-  dependencies : [glib_dep, apriltag_dep, opencv_dep, png_dep, m_dep, threads_dep],
+  dependencies : [glib_dep, apriltag_dep, opencv_dep, png_dep, cairo_dep, ceres_dep, m_dep, threads_dep],
   version : meson.project_version(),
   install : true)
 

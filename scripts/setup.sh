@@ -8,12 +8,12 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${BUILD_DIR:-$here/build}
 
 packages=(
-  meson ninja-build pkg-config gcc g++
+  meson ninja-build pkg-config cmake gcc g++
   libglib2.0-dev
   libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
   libopencv-dev libapriltag-dev libpng-dev libcairo2-dev libceres-dev libcmocka-dev
-  libaravis-dev aravis-tools-cli iproute2
+  libaravis-dev libusb-1.0-0-dev aravis-tools-cli iproute2 util-linux
 )
 
 missing=()

@@ -25,6 +25,13 @@ unit_tests = {
   'test-element-madfuse' : true,
   'test-element-posesink' : true,
   'test-pipeline' : true,
+  'test-trajectory' : false,
+  'test-design' : false,
+  'test-arraydoc' : false,
+  'test-calib' : false,
+  'test-steps' : false,
+  'test-plot' : false,
+  'test-fakecam' : true,
 }
 
 foreach name, uses_gst : unit_tests

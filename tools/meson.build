@@ -1,14 +1,20 @@
 # Command-line programs over libtagpose.
-tool_names = [
-  'tagpose-render',
-  'tagpose-score',
-  'tagpose-bench',
-]
+# name : extra dependencies
+tool_names = {
+  'tagpose-render' : [],
+  'tagpose-score' : [],
+  'tagpose-bench' : [],
+  'tagpose-fakecam' : [aravis_dep],
+  'tagpose-design' : [],
+  'tagpose-array' : [],
+  'tagpose-calibrate' : [],
+  'tagpose-steps' : [],
+}
 tools = {}
-foreach t : tool_names
+foreach t, extra : tool_names
   if fs.exists(t + '.c')
     tools += { t : executable(t, t + '.c',
-      dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep],
+      dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
       install : true) }
   endif
 endforeach
