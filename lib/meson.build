@@ -60,9 +60,16 @@ endforeach
 
 tagpose_inc = include_directories('.', 'tagpose')
 
+# Meson's CMake lookup finds Debian's static libceres.a but drops its SuiteSparse and
+# CXSparse link interface (LINK_ONLY targets): name those libraries here.
+ceres_link_deps = []
+foreach name : ['cholmod', 'spqr', 'cxsparse']
+  ceres_link_deps += cc.find_library(name, required : true)
+endforeach
+
 libtagpose = shared_library('tagpose', tagpose_sources,
   include_directories : tagpose_inc,
-  dependencies : [glib_dep, apriltag_dep, opencv_dep, png_dep, cairo_dep, ceres_dep, m_dep, threads_dep],
+  dependencies : [glib_dep, apriltag_dep, opencv_dep, png_dep, cairo_dep, ceres_dep, m_dep, threads_dep] + ceres_link_deps,
   version : meson.project_version(),
   install : true)
 

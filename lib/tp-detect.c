@@ -8,6 +8,7 @@
 
 #include <apriltag/apriltag.h>
 #include "tp-family.h"
+#include "tagpose/tp-refine.h"
 
 /* Smallest image libapriltag is asked to work on, px per side. */
 #define TP_DETECT_MIN_SIZE 8
@@ -39,6 +40,8 @@ tp_detector_params_init (TpDetectorParams *p)
   p->max_hamming = 2;
   p->min_margin = 0.0;
   p->border_px = 4.0;
+  p->refine_corners = TRUE;
+  p->camera = NULL;
 }
 
 const char *const *
@@ -231,6 +234,31 @@ distance_to_edge (const double p[2], int width, int height)
   return MIN (d, height - 0.5 - p[1]);
 }
 
+/* TRUE when the whole tag, its white quiet zone included, lies at least @border px inside the
+ * image. A tag cut by the image edge is still decoded when only its border is cut, but libapriltag
+ * then fits the quad to the edge of the image and reports corners up to tens of px off, some of
+ * them well inside the image: checking the corners alone lets such tags through. */
+static gboolean
+quiet_zone_inside (const TpDetection *d, const apriltag_family_t *family, int width, int height,
+    double border)
+{
+  /* The tag square [-1, 1]² spans width_at_border modules; the tag, total_width modules. */
+  const double k = (double) family->total_width / family->width_at_border;
+  const double square[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
+
+  for (int c = 0; c < 4; c++) {
+    double p[2], w;
+    if (distance_to_edge (d->corners[c], width, height) < border)
+      return FALSE;
+    w = d->H[6] * k * square[c][0] + d->H[7] * k * square[c][1] + d->H[8];
+    p[0] = (d->H[0] * k * square[c][0] + d->H[1] * k * square[c][1] + d->H[2]) / w;
+    p[1] = (d->H[3] * k * square[c][0] + d->H[4] * k * square[c][1] + d->H[5]) / w;
+    if (!(w > 0) || distance_to_edge (p, width, height) < border)
+      return FALSE;
+  }
+  return TRUE;
+}
+
 /* Copies @ad into @out, moving every coordinate by -0.5 px (libapriltag -> OpenCV). */
 static void
 convert_detection (const apriltag_detection_t *ad, TpDetection *out)
@@ -238,6 +266,7 @@ convert_detection (const apriltag_detection_t *ad, TpDetection *out)
   out->id = ad->id;
   out->hamming = ad->hamming;
   out->decision_margin = ad->decision_margin;
+  out->refined = FALSE;
   out->center[0] = ad->c[0] - 0.5;
   out->center[1] = ad->c[1] - 0.5;
   for (int i = 0; i < 4; i++) {
@@ -251,6 +280,30 @@ convert_detection (const apriltag_detection_t *ad, TpDetection *out)
     out->H[3 + c] = MATD_EL (ad->H, 1, c) - 0.5 * h2;
     out->H[6 + c] = h2;
   }
+}
+
+/* Replaces libapriltag's corners, centre and homography by those of tagpose's edge fit; keeps
+ * them where the fit fails (low contrast, tiny modules): the solvers still get a quad. */
+static void
+refine_detection (const TpDetector *det, const guint8 *data, int width, int height, int stride,
+    TpDetection *d)
+{
+  TpRefineParams rp;
+  double corners[4][2];
+
+  tp_refine_params_init (&rp);
+  rp.width_at_border = det->family->width_at_border;
+  rp.camera = det->params.camera;
+  memcpy (corners, d->corners, sizeof corners);
+  if (!tp_refine_quad (data, width, height, stride, corners, &rp, NULL, NULL))
+    return;
+  double H[9], centre[2];
+  if (!tp_quad_homography (corners, H) || !tp_quad_center (corners, centre))
+    return;
+  memcpy (d->corners, corners, sizeof corners);
+  memcpy (d->H, H, sizeof H);
+  memcpy (d->center, centre, sizeof centre);
+  d->refined = TRUE;
 }
 
 /* apriltag_detector_detect() is not reentrant for one detector (shared worker pool, timing
@@ -308,13 +361,13 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
     if (ad->decision_margin < det->params.min_margin)
       continue;
     convert_detection (ad, &d);
-    for (int c = 0; c < 4; c++)
-      if (distance_to_edge (d.corners[c], width, height) < det->params.border_px)
-        near_edge = TRUE;
+    near_edge = !quiet_zone_inside (&d, det->family, width, height, det->params.border_px);
     if (near_edge) {
       n_dropped++;
       continue;
     }
+    if (det->params.refine_corners)
+      refine_detection (det, data, width, height, stride, &d);
     g_array_append_val (out, d);
   }
   apriltag_detections_destroy (found);

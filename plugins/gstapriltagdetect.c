@@ -1,8 +1,9 @@
 /* gstapriltagdetect.c — apriltagdetect: detects AprilTags, attaches a TagposeDetectionMeta.
  *
- * A thin wrapper over tp_detector_detect(). The frame's 8-bit luma plane is handed to the
- * detector where it lies in the mapped buffer, never copied; the element is in passthrough so
- * that the frame is only mapped for reading.
+ * A thin wrapper over tp_detector_detect(). A frame's 8-bit luma plane is handed to the
+ * detector where it lies in the mapped buffer, never copied; formats without one (GRAY16_LE,
+ * packed 4:2:2) are converted in one pass into an 8-bit plane the element owns and reuses. The
+ * element is in passthrough so that the frame is only mapped for reading.
  */
 /**
  * SECTION:element-apriltagdetect
@@ -15,9 +16,14 @@
  * TAGPOSE_DETECTION_META_FLAG_FAILED and the element posts a warning. All properties may be
  * changed while playing; they take effect at the next frame.
  *
+ * GRAY16_LE (10- to 16-bit mono cameras) is shifted down to 8 bits: by
+ * #GstTagposeApriltagDetect:bit-depth when set, else by the bit depth of the largest sample
+ * seen since the caps were set, or by the caps' depth field (aravissrc's) if that is larger.
+ * YUY2 and UYVY (UVC webcams) are detected on their luma.
+ *
  * ## Example launch line
  * |[
- * gst-launch-1.0 v4l2src ! videoconvert ! video/x-raw,format=GRAY8 ! \
+ * gst-launch-1.0 v4l2src ! video/x-raw,format=YUY2 ! \
  *     apriltagdetect family=tag36h11 quad-decimate=1 ! fakesink
  * ]|
  */
@@ -48,13 +54,22 @@ enum
   PROP_MAX_HAMMING,
   PROP_MIN_MARGIN,
   PROP_BORDER_PX,
+  PROP_REFINE_CORNERS,
+  PROP_BIT_DEPTH,
+  PROP_EFFECTIVE_BIT_DEPTH,
 };
+
+/* Notified from the streaming thread when it changes. */
+static GParamSpec *effective_bit_depth_pspec;
 
 #define MAX_NTHREADS 256
 
-/* Formats whose luma is a full-resolution 8-bit plane 0, detected in place. Formats without
- * one (GRAY16_LE, packed YUY2/UYVY) need a case in luma_plane() that extracts it. */
-#define DETECT_FORMATS "{ GRAY8, I420, YV12, NV12, NV21, Y42B, Y444 }"
+/* The widest GRAY16_LE samples: 16 significant bits. */
+#define MAX_BIT_DEPTH 16
+
+/* Formats whose luma is a full-resolution 8-bit plane 0, detected in place, then those whose
+ * luma luma_plane() converts into the element's own 8-bit plane. */
+#define DETECT_FORMATS "{ GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, GRAY16_LE, YUY2, UYVY }"
 
 struct _GstTagposeApriltagDetect
 {
@@ -64,12 +79,21 @@ struct _GstTagposeApriltagDetect
    * when @settings_changed. @settings.family is a static string of libtagpose. */
   TpDetectorParams settings;
   gboolean settings_changed;
+  guint bit_depth;              /* GRAY16_LE significant bits, 0 = auto */
 
   /* Streaming thread only (created in start(), freed in stop()). */
   TpDetector *detector;
   GArray *detections;           /* TpDetection scratch */
   GArray *tags;                 /* TagposeTag scratch */
   gboolean failing;             /* the previous frame's detection failed (warn once per run) */
+  /* The converted 8-bit luma (stride = width) of formats without one, reused across frames:
+   * allocated in set_info() when the size changes, freed in stop(). */
+  guint8 *luma8;
+  gsize luma8_size;             /* bytes */
+  guint auto_bit_depth;         /* GRAY16_LE auto: the caps' depth or, if more, the bits of the
+                                   largest sample since set_info() */
+  /* Atomic (read by get_property): the bit depth GRAY16_LE was last converted with, 0 = none. */
+  guint effective_bit_depth;
 };
 
 G_DEFINE_TYPE (GstTagposeApriltagDetect, gst_tagpose_apriltag_detect,
@@ -158,6 +182,14 @@ gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
     case PROP_BORDER_PX:
       s->border_px = g_value_get_double (value);
       break;
+    case PROP_REFINE_CORNERS:
+      s->refine_corners = g_value_get_boolean (value);
+      break;
+    case PROP_BIT_DEPTH:
+      /* Read at each frame, not a detector setting. */
+      self->bit_depth = g_value_get_uint (value);
+      GST_OBJECT_UNLOCK (self);
+      return;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       GST_OBJECT_UNLOCK (self);
@@ -202,6 +234,15 @@ gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
       break;
     case PROP_BORDER_PX:
       g_value_set_double (value, s->border_px);
+      break;
+    case PROP_REFINE_CORNERS:
+      g_value_set_boolean (value, s->refine_corners);
+      break;
+    case PROP_BIT_DEPTH:
+      g_value_set_uint (value, self->bit_depth);
+      break;
+    case PROP_EFFECTIVE_BIT_DEPTH:
+      g_value_set_uint (value, g_atomic_int_get (&self->effective_bit_depth));
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
@@ -258,6 +299,36 @@ gst_tagpose_apriltag_detect_stop (GstBaseTransform * trans)
   GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (trans);
 
   g_clear_pointer (&self->detector, tp_detector_free);
+  g_clear_pointer (&self->luma8, g_free);
+  self->luma8_size = 0;
+  return TRUE;
+}
+
+/* Sizes the converted plane for the new caps (kept when the size is unchanged) and restarts
+ * the GRAY16_LE bit-depth estimate: a new format may be a new camera mode. */
+static gboolean
+gst_tagpose_apriltag_detect_set_info (GstVideoFilter * filter, GstCaps * incaps,
+    GstVideoInfo * in_info, GstCaps * outcaps, GstVideoInfo * out_info)
+{
+  GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (filter);
+  gsize size = 0;
+  gint caps_depth;
+
+  /* Luma that is not a plane of consecutive bytes must be converted. */
+  if (GST_VIDEO_INFO_COMP_DEPTH (in_info, 0) != 8 ||
+      GST_VIDEO_INFO_COMP_PSTRIDE (in_info, 0) != 1)
+    size = (gsize) GST_VIDEO_INFO_WIDTH (in_info) * GST_VIDEO_INFO_HEIGHT (in_info);
+  if (size != self->luma8_size) {
+    g_free (self->luma8);
+    self->luma8 = size > 0 ? g_malloc (size) : NULL;
+    self->luma8_size = size;
+  }
+  /* aravissrc picks Mono10/12/14/16 by a `depth` field written in the caps (GRAY16_LE alone
+   * means Mono16): when there is one, auto starts from it. */
+  if (!gst_structure_get_int (gst_caps_get_structure (incaps, 0), "depth", &caps_depth))
+    caps_depth = 8;
+  self->auto_bit_depth = CLAMP (caps_depth, 8, MAX_BIT_DEPTH);
+  g_atomic_int_set (&self->effective_bit_depth, 0);
   return TRUE;
 }
 
@@ -272,16 +343,104 @@ gst_tagpose_apriltag_detect_prepare_output_buffer (GstBaseTransform * trans,
   return GST_FLOW_OK;
 }
 
-/* A borrowed 8-bit luma plane of a mapped frame. */
+/* A borrowed 8-bit luma plane: of a mapped frame or the element's converted plane. */
 typedef struct
 {
   const guint8 *data;
   gint width, height, stride;   /* px, px, bytes */
 } LumaPlane;
 
-static void
-luma_plane (const GstVideoFrame * frame, LumaPlane * luma)
+/* Writes @frame's GRAY16_LE samples shifted right by @shift, clipped at 255, into @dst
+ * (stride = width). Returns the largest sample. */
+static guint
+gray16_to_gray8 (const GstVideoFrame * frame, guint shift, guint8 * dst)
 {
+  gint width = GST_VIDEO_FRAME_WIDTH (frame);
+  gint height = GST_VIDEO_FRAME_HEIGHT (frame);
+  const guint8 *src = GST_VIDEO_FRAME_PLANE_DATA (frame, 0);
+  gint stride = GST_VIDEO_FRAME_PLANE_STRIDE (frame, 0);
+  guint max = 0;
+
+  for (gint y = 0; y < height; y++) {
+    const guint16 *row = (const guint16 *) (src + (gsize) y * stride);
+    guint8 *out = dst + (gsize) y * width;
+
+    for (gint x = 0; x < width; x++) {
+      guint v = GUINT16_FROM_LE (row[x]);
+
+      max = MAX (max, v);
+      out[x] = MIN (v >> shift, 255);
+    }
+  }
+  return max;
+}
+
+/* The shift that maps samples of @bit_depth significant bits onto 0..255. */
+static guint
+shift_for_bit_depth (guint bit_depth)
+{
+  return bit_depth > 8 ? bit_depth - 8 : 0;
+}
+
+/* Converts a GRAY16_LE frame into self->luma8 in one pass. Auto (bit-depth 0) shifts by the
+ * bit depth of the largest sample seen so far, or the caps' depth if larger; a frame with a
+ * larger sample (only the first frames: the estimate only grows, at most 8 times) is converted
+ * again so that nothing is clipped. The estimate never shrinks, so a darker scene stays
+ * darker, as on the camera. */
+static void
+convert_gray16 (GstTagposeApriltagDetect * self, const GstVideoFrame * frame)
+{
+  guint bit_depth, max;
+
+  GST_OBJECT_LOCK (self);
+  bit_depth = self->bit_depth;
+  GST_OBJECT_UNLOCK (self);
+
+  if (bit_depth == 0) {
+    bit_depth = self->auto_bit_depth;
+    max = gray16_to_gray8 (frame, shift_for_bit_depth (bit_depth), self->luma8);
+    if (g_bit_storage (max) > bit_depth) {
+      bit_depth = self->auto_bit_depth = g_bit_storage (max);
+      GST_INFO_OBJECT (self, "GRAY16_LE samples up to %u: converting %u significant bits",
+          max, bit_depth);
+      gray16_to_gray8 (frame, shift_for_bit_depth (bit_depth), self->luma8);
+    }
+  } else {
+    gray16_to_gray8 (frame, shift_for_bit_depth (bit_depth), self->luma8);
+  }
+
+  if ((guint) g_atomic_int_get (&self->effective_bit_depth) != bit_depth) {
+    g_atomic_int_set (&self->effective_bit_depth, bit_depth);
+    g_object_notify_by_pspec (G_OBJECT (self), effective_bit_depth_pspec);
+  }
+}
+
+/* Copies the luma bytes of a packed 4:2:2 frame (YUY2, UYVY: every other byte) into @dst
+ * (stride = width). */
+static void
+extract_packed_luma (const GstVideoFrame * frame, guint8 * dst)
+{
+  gint width = GST_VIDEO_FRAME_WIDTH (frame);
+  gint height = GST_VIDEO_FRAME_HEIGHT (frame);
+  /* Component 0 is Y: its data pointer includes its offset in the macropixel. */
+  const guint8 *src = GST_VIDEO_FRAME_COMP_DATA (frame, 0);
+  gint stride = GST_VIDEO_FRAME_COMP_STRIDE (frame, 0);
+
+  for (gint y = 0; y < height; y++) {
+    const guint8 *row = src + (gsize) y * stride;
+    guint8 *out = dst + (gsize) y * width;
+
+    for (gint x = 0; x < width; x++)
+      out[x] = row[2 * x];
+  }
+}
+
+static void
+luma_plane (GstTagposeApriltagDetect * self, const GstVideoFrame * frame, LumaPlane * luma)
+{
+  luma->width = GST_VIDEO_FRAME_WIDTH (frame);
+  luma->height = GST_VIDEO_FRAME_HEIGHT (frame);
+
   switch (GST_VIDEO_FRAME_FORMAT (frame)) {
     case GST_VIDEO_FORMAT_GRAY8:
     case GST_VIDEO_FORMAT_I420:
@@ -292,13 +451,20 @@ luma_plane (const GstVideoFrame * frame, LumaPlane * luma)
     case GST_VIDEO_FORMAT_Y444:
       luma->data = GST_VIDEO_FRAME_PLANE_DATA (frame, 0);
       luma->stride = GST_VIDEO_FRAME_PLANE_STRIDE (frame, 0);
+      return;
+    case GST_VIDEO_FORMAT_GRAY16_LE:
+      convert_gray16 (self, frame);
+      break;
+    case GST_VIDEO_FORMAT_YUY2:
+    case GST_VIDEO_FORMAT_UYVY:
+      extract_packed_luma (frame, self->luma8);
       break;
     default:
       /* The pad templates admit only the formats above. */
       g_assert_not_reached ();
   }
-  luma->width = GST_VIDEO_FRAME_WIDTH (frame);
-  luma->height = GST_VIDEO_FRAME_HEIGHT (frame);
+  luma->data = self->luma8;
+  luma->stride = luma->width;
 }
 
 /* Hands changed properties to the detector. On error the detector keeps its settings. */
@@ -347,7 +513,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   gboolean ok;
 
   apply_settings (self);
-  luma_plane (frame, &luma);
+  luma_plane (self, frame, &luma);
 
   ok = tp_detector_detect (self->detector, luma.data, luma.width, luma.height,
       luma.stride, self->detections, &n_border_dropped, &error);
@@ -451,6 +617,23 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           "Detections with a corner closer than this to the image edge (px) are "
           "dropped: tags cut by the edge are misfitted", 0.0, G_MAXDOUBLE,
           defaults.border_px, flags));
+  g_object_class_install_property (gobject_class, PROP_REFINE_CORNERS,
+      g_param_spec_boolean ("refine-corners", "Refine corners",
+          "Fit the black square's edges to sub-pixel accuracy after libapriltag "
+          "(libapriltag's own corners scatter 0.05-0.2 px)", defaults.refine_corners,
+          flags));
+  g_object_class_install_property (gobject_class, PROP_BIT_DEPTH,
+      g_param_spec_uint ("bit-depth", "Bit depth",
+          "GRAY16_LE input: significant bits per sample (e.g. 10, 12 or 16 for data in the "
+          "low bits; 16 for data in the high bits), shifted down to 8 bits; 0 = auto: the "
+          "bits of the largest sample seen since the caps were set, at least the caps' depth "
+          "field", 0, MAX_BIT_DEPTH, 0, flags));
+  effective_bit_depth_pspec = g_param_spec_uint ("effective-bit-depth",
+      "Effective bit depth", "GRAY16_LE input: the bit depth the last frame was converted "
+      "with (bit-depth or the auto estimate); 0 before the first GRAY16_LE frame", 0,
+      MAX_BIT_DEPTH, 0, G_PARAM_READABLE | G_PARAM_STATIC_STRINGS);
+  g_object_class_install_property (gobject_class, PROP_EFFECTIVE_BIT_DEPTH,
+      effective_bit_depth_pspec);
 
   gst_element_class_add_static_pad_template (element_class, &sink_template);
   gst_element_class_add_static_pad_template (element_class, &src_template);
@@ -464,6 +647,7 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
   trans_class->prepare_output_buffer =
       GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_prepare_output_buffer);
   trans_class->transform_ip_on_passthrough = TRUE;
+  filter_class->set_info = GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_set_info);
   filter_class->transform_frame_ip =
       GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_transform_frame_ip);
 

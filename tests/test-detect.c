@@ -129,6 +129,7 @@ test_parity (void **state)
     p.quad_sigma = settings[k].sigma;
     p.refine_edges = settings[k].refine;
     p.nthreads = settings[k].nt;
+    p.refine_corners = FALSE;   /* parity is with libapriltag's own corners */
     TpDetector *det = tp_detector_new (&p, &error);
     assert_null (error);
     assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, &error));
@@ -179,9 +180,10 @@ test_parity (void **state)
   g_array_free (out, TRUE);
 }
 
-/* The corners are where the tags are: within a tenth of a pixel of the projected corners. */
+/* The corners are where the tags are: libapriltag's within a tenth of a pixel of the projected
+ * corners, and after tagpose's edge fit within a hundredth (the renderer is area-exact). */
 static void
-test_corners_accurate (void **state)
+check_corners_accurate (gboolean refine, double tolerance_px)
 {
   guint8 *img = g_malloc (IMG_W * IMG_H);
   GArray *out = new_detections ();
@@ -190,6 +192,7 @@ test_corners_accurate (void **state)
 
   tp_detector_params_init (&p);
   p.quad_decimate = 1;
+  p.refine_corners = refine;
   det = tp_detector_new (&p, NULL);
   render_tags ("tag36h11", 2, -7, img, IMG_W);
   assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
@@ -198,12 +201,25 @@ test_corners_accurate (void **state)
     const TpDetection *d = &g_array_index (out, TpDetection, i);
     double want[4][2];
     true_corners (d->id, -7, want);
+    assert_int_equal (d->refined, refine);
     for (int c = 0; c < 4; c++)
-      assert_true (hypot (d->corners[c][0] - want[c][0], d->corners[c][1] - want[c][1]) < 0.1);
+      assert_true (hypot (d->corners[c][0] - want[c][0], d->corners[c][1] - want[c][1]) < tolerance_px);
   }
   tp_detector_free (det);
   g_free (img);
   g_array_free (out, TRUE);
+}
+
+static void
+test_corners_accurate (void **state)
+{
+  check_corners_accurate (FALSE, 0.1);
+}
+
+static void
+test_corners_refined (void **state)
+{
+  check_corners_accurate (TRUE, 0.01);
 }
 
 /* A row stride wider than the image detects the same tags; padding is not read as image. */
@@ -284,18 +300,34 @@ test_border_drop (void **state)
   assert_int_equal (out->len, 1);
   assert_int_equal (g_array_index (out, TpDetection, 0).id, 4);
 
-  /* Without a border margin the cut tag comes through. */
+  /* Even without a border margin the cut tag stays out: its quiet zone is off the image. */
   p.border_px = 0;
   assert_true (tp_detector_set_params (det, &p, NULL));
   assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, &n_dropped, NULL));
-  assert_int_equal (n_dropped, 0);
-  assert_int_equal (out->len, 2);
+  assert_int_equal (n_dropped, 1);
+  assert_int_equal (out->len, 1);
   tp_detector_free (det);
   g_free (img);
   g_array_free (out, TRUE);
 }
 
-/* The margin is the distance from a corner to the outer edge of the pixel grid (-0.5 px). */
+/* Nearest distance of the tag's quiet zone (the tag square scaled by total_width /
+ * width_at_border = 10/8 for tag36h11) to the left edge of the pixel grid (-0.5 px). */
+static double
+quiet_zone_left_edge (const TpDetection *d)
+{
+  const double k = 10.0 / 8.0, square[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
+  double edge = INFINITY;
+  for (int c = 0; c < 4; c++) {
+    double x = k * square[c][0], y = k * square[c][1];
+    double w = d->H[6] * x + d->H[7] * y + d->H[8];
+    edge = MIN (edge, (d->H[0] * x + d->H[1] * y + d->H[2]) / w + 0.5);
+  }
+  return edge;
+}
+
+/* The margin is the distance from the tag's quiet zone (which lies outside its corners) to the
+ * outer edge of the pixel grid (-0.5 px). */
 static void
 test_border_threshold (void **state)
 {
@@ -308,13 +340,14 @@ test_border_threshold (void **state)
   tp_detector_params_init (&p);
   p.quad_decimate = 1;
   p.border_px = 0;
-  render_tags ("tag36h11", 2, -13.5, img, IMG_W);   /* tag 3 about 3 px from the left edge */
+  p.refine_corners = FALSE;   /* the check uses libapriltag's homography, the one reported here */
+  render_tags ("tag36h11", 2, -12.25, img, IMG_W);   /* tag 3's quiet zone ~3 px from the edge */
   TpDetector *det = tp_detector_new (&p, NULL);
   assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, out, NULL, NULL));
   assert_int_equal (out->len, 2);
   for (guint i = 0; i < out->len; i++)
-    for (int c = 0; c < 4; c++)
-      edge = MIN (edge, g_array_index (out, TpDetection, i).corners[c][0] + 0.5);
+    edge = MIN (edge, quiet_zone_left_edge (&g_array_index (out, TpDetection, i)));
+  print_message ("quiet zone %.3f px from the edge\n", edge);
   assert_true (edge > 1 && edge < 6);
 
   p.border_px = edge + 0.01;
@@ -570,6 +603,7 @@ main (void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test (test_parity),
     cmocka_unit_test (test_corners_accurate),
+    cmocka_unit_test (test_corners_refined),
     cmocka_unit_test (test_stride),
     cmocka_unit_test (test_hamming_budget),
     cmocka_unit_test (test_border_drop),

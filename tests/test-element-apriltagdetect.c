@@ -13,6 +13,8 @@
 #include <apriltag/apriltag.h>
 #include <apriltag/tag36h11.h>
 
+#include <tagpose/tagpose.h>
+
 #include "tagpose-meta.h"
 #include "tp-test-util.h"
 
@@ -271,13 +273,20 @@ test_property_changes (void **state)
   assert_int_equal (meta->n_tags, 0);
   gst_buffer_unref (out);
 
-  /* Decimation moves the unrefined corners of the fit by half a decimated pixel: the new
-   * quad-decimate is in force. */
-  g_object_set (h->element, "min-margin", 0.0f, "quad-decimate", 2.0f, "nthreads", 2, NULL);
+  /* Decimation moves libapriltag's unrefined corners by half a decimated pixel: the new
+   * quad-decimate and refine-corners are in force. */
+  g_object_set (h->element, "min-margin", 0.0f, "quad-decimate", 2.0f, "nthreads", 2,
+      "refine-corners", FALSE, NULL);
   out = push_pull (h, make_frame (GST_VIDEO_FORMAT_GRAY8, TAG_ID, 35, 15, &expect));
   meta = gst_buffer_get_tagpose_detection_meta (out);
   assert_int_equal (meta->n_tags, 1);
   assert_double_near (meta->tags[0].corners[0][0], expect.corners[0][0] + 0.5, EXACT_TOLERANCE_PX);
+  gst_buffer_unref (out);
+
+  /* The edge fit does not depend on the decimation. */
+  g_object_set (h->element, "refine-corners", TRUE, NULL);
+  out = push_pull (h, make_frame (GST_VIDEO_FORMAT_GRAY8, TAG_ID, 35, 15, &expect));
+  assert_tag_found (gst_buffer_get_tagpose_detection_meta (out), &expect, EXACT_TOLERANCE_PX);
   gst_buffer_unref (out);
 
   g_object_set (h->element, "quad-decimate", 1.0f, NULL);
@@ -287,13 +296,15 @@ test_property_changes (void **state)
   gst_harness_teardown (h);
 }
 
-/* A tag 2 px from the left edge: dropped by the default 4 px border, kept with border-px=0. */
+/* A tag whose white quiet zone starts 2 px from the left edge: dropped by the default 4 px
+ * border, kept with border-px=0. A tag cut in its quiet zone is dropped even then: its corners
+ * lie inside the image, but libapriltag may fit them to the image edge. */
 static void
 test_border (void **state)
 {
   GstHarness *h = new_harness ("GRAY8", EXACT_SETTINGS);
-  /* The black square starts one module in: its left edge is at pixel boundary 2 (x = 1.5). */
-  int ox = 2 - MAGNIFY;
+  /* The tag image's outer (white) module starts at pixel boundary 2 (x = 1.5). */
+  int ox = 2;
   ExpectedTag expect;
   GstBuffer *out;
   TagposeDetectionMeta *meta;
@@ -314,6 +325,13 @@ test_border (void **state)
   assert_int_equal (meta->n_border_dropped, 0);
   assert_double_near (meta->tags[0].corners[0][0], expect.corners[0][0], EXACT_TOLERANCE_PX);
   gst_buffer_unref (out);
+
+  /* The quiet zone cut by the edge, the black square's edge 2 px inside. */
+  out = push_pull (h, make_frame (GST_VIDEO_FORMAT_GRAY8, TAG_ID, 2 - MAGNIFY, 15, NULL));
+  meta = gst_buffer_get_tagpose_detection_meta (out);
+  assert_int_equal (meta->n_tags, 0);
+  assert_int_equal (meta->n_border_dropped, 1);
+  gst_buffer_unref (out);
   gst_harness_teardown (h);
 }
 
@@ -325,13 +343,14 @@ test_property_defaults_and_ranges (void **state)
   gfloat quad_decimate, quad_sigma, min_margin;
   gint nthreads, max_hamming, family;
   gdouble sharpening;
-  gboolean refine;
+  gboolean refine, refine_corners;
   gchar *family_str;
 
   assert_non_null (e);
   g_object_get (e, "family", &family, "quad-decimate", &quad_decimate, "nthreads", &nthreads,
       "quad-sigma", &quad_sigma, "refine-edges", &refine, "decode-sharpening", &sharpening,
-      "max-hamming", &max_hamming, "min-margin", &min_margin, NULL);
+      "max-hamming", &max_hamming, "min-margin", &min_margin, "refine-corners", &refine_corners,
+      NULL);
   family_str = g_enum_to_string (G_PARAM_SPEC_VALUE_TYPE (g_object_class_find_property
           (G_OBJECT_GET_CLASS (e), "family")), family);
   assert_string_equal (family_str, "tag36h11");
@@ -343,8 +362,20 @@ test_property_defaults_and_ranges (void **state)
   assert_double_near (sharpening, 0.25, 0);
   assert_int_equal (max_hamming, 2);
   assert_true (min_margin == 0.0f);
+  assert_true (refine_corners);
   assert_true (G_PARAM_SPEC_FLOAT (qd)->minimum == 1.0f);
   assert_true (qd->flags & GST_PARAM_MUTABLE_PLAYING);
+
+  /* GRAY16_LE: auto by default, up to 16 bits; the depth in use is read-only. */
+  GParamSpec *bd = g_object_class_find_property (G_OBJECT_GET_CLASS (e), "bit-depth");
+  GParamSpec *ebd = g_object_class_find_property (G_OBJECT_GET_CLASS (e), "effective-bit-depth");
+  guint bit_depth, effective;
+  g_object_get (e, "bit-depth", &bit_depth, "effective-bit-depth", &effective, NULL);
+  assert_int_equal (bit_depth, 0);
+  assert_int_equal (effective, 0);
+  assert_int_equal (G_PARAM_SPEC_UINT (bd)->maximum, 16);
+  assert_true (bd->flags & GST_PARAM_MUTABLE_PLAYING);
+  assert_false (ebd->flags & G_PARAM_WRITABLE);
 
   /* All nine libapriltag families are selectable by name. */
   const char *families[] = { "tag16h5", "tag25h9", "tag36h10", "tag36h11", "tagCircle21h7",
@@ -404,6 +435,474 @@ test_detector_error (void **state)
   gst_harness_teardown (h);
 }
 
+/* ---- Formats converted to 8 bits: GRAY16_LE, YUY2, UYVY ----
+ *
+ * A tag rendered by tp_render into 8 bits is expanded into each format; when the element's
+ * conversion gives back the same 8-bit plane, the detections equal those on the GRAY8 frame.
+ * The width is odd so that every format's rows are padded (the padding holds garbage that
+ * a conversion reading it would show), and YUY2/UYVY end on a half macropixel. */
+
+#define CONV_WIDTH 149
+#define CONV_HEIGHT 110
+#define CONV_TAG_SIZE_MM 10.0
+#define CONV_FOCAL_PX 700.0
+/* The reference detection on the rendered GRAY8 frame lies this close to the projected corners
+ * (measured: under 0.1 px with blur 0.8 px and noise 2 DN; a half-pixel convention error
+ * would show 0.5). */
+#define RENDER_TOLERANCE_PX 0.25
+/* Detections on bit-identical 8-bit planes. */
+#define SAME_PLANE_TOLERANCE_PX 1e-9
+
+typedef struct {
+  TpLut *lut;
+  TpCamera cam;
+  TpPose pose;
+} RenderScene;
+
+static void
+scene_init (RenderScene *scene)
+{
+  GError *error = NULL;
+
+  scene->lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, CONV_TAG_SIZE_MM, 2.0, TAG_ID, &error);
+  g_assert_no_error (error);
+  tp_camera_init_pinhole (&scene->cam, CONV_WIDTH, CONV_HEIGHT, CONV_FOCAL_PX, CONV_FOCAL_PX,
+      0.5 * (CONV_WIDTH - 1) + 1.3, 0.5 * (CONV_HEIGHT - 1) - 0.7);
+  tp_pose_from_xyz_euler_deg (0.3, -0.2, 110.0, 8.0, -6.0, 12.0, &scene->pose);
+}
+
+static void
+scene_clear (RenderScene *scene)
+{
+  tp_lut_free (scene->lut);
+}
+
+/* The tag rendered at @exposure with blur and noise, CONV_WIDTH × CONV_HEIGHT, stride = width.
+ * g_free() it. */
+static guint8 *
+render_plane (const RenderScene *scene, double exposure)
+{
+  TpRenderParams params;
+  GError *error = NULL;
+  guint8 *plane = g_malloc (CONV_WIDTH * CONV_HEIGHT);
+
+  tp_render_params_init (&params);
+  params.exposure = exposure;
+  params.noise_sigma = 2.0;
+  params.seed = 7;
+  assert_true (tp_render (scene->lut, &scene->cam, &scene->pose, &params, plane, CONV_WIDTH,
+          &error));
+  g_assert_no_error (error);
+  return plane;
+}
+
+/* A @format frame of CONV_WIDTH × CONV_HEIGHT with every byte set to @fill; @frame is mapped
+ * for writing (unmap it, the buffer is returned). Asserts that rows are padded. */
+static GstBuffer *
+new_conv_frame (GstVideoFormat format, guint8 fill, GstVideoFrame *frame)
+{
+  GstVideoInfo info;
+  GstBuffer *buf;
+
+  gst_video_info_set_format (&info, format, CONV_WIDTH, CONV_HEIGHT);
+  buf = gst_buffer_new_allocate (NULL, info.size, NULL);
+  gst_buffer_memset (buf, 0, fill, info.size);
+  assert_true (gst_video_frame_map (frame, &info, buf, GST_MAP_WRITE));
+  assert_true (GST_VIDEO_FRAME_PLANE_STRIDE (frame, 0) >
+      CONV_WIDTH * GST_VIDEO_FRAME_COMP_PSTRIDE (frame, 0));
+  return buf;
+}
+
+/* A GRAY8 frame of @plane (stride = width); padding 255. */
+static GstBuffer *
+gray8_frame (const guint8 *plane)
+{
+  GstVideoFrame frame;
+  GstBuffer *buf = new_conv_frame (GST_VIDEO_FORMAT_GRAY8, 255, &frame);
+
+  for (int y = 0; y < CONV_HEIGHT; y++)
+    memcpy ((guint8 *) GST_VIDEO_FRAME_PLANE_DATA (&frame, 0) +
+        y * GST_VIDEO_FRAME_PLANE_STRIDE (&frame, 0), plane + y * CONV_WIDTH, CONV_WIDTH);
+  gst_video_frame_unmap (&frame);
+  return buf;
+}
+
+/* A GRAY16_LE frame of @samples (stride = width); padding 0xffff, which a conversion that read
+ * it would take for the largest sample. */
+static GstBuffer *
+gray16_frame (const guint16 *samples)
+{
+  GstVideoFrame frame;
+  GstBuffer *buf = new_conv_frame (GST_VIDEO_FORMAT_GRAY16_LE, 0xff, &frame);
+
+  for (int y = 0; y < CONV_HEIGHT; y++) {
+    guint8 *row = (guint8 *) GST_VIDEO_FRAME_PLANE_DATA (&frame, 0) +
+        y * GST_VIDEO_FRAME_PLANE_STRIDE (&frame, 0);
+    for (int x = 0; x < CONV_WIDTH; x++) {
+      guint16 le = GUINT16_TO_LE (samples[y * CONV_WIDTH + x]);
+      memcpy (row + 2 * x, &le, 2);
+    }
+  }
+  gst_video_frame_unmap (&frame);
+  return buf;
+}
+
+/* A YUY2 or UYVY frame with @plane as luma and random chroma (and random padding and unused
+ * half macropixel). */
+static GstBuffer *
+packed_frame (GstVideoFormat format, const guint8 *plane, guint32 seed)
+{
+  GstVideoFrame frame;
+  GstBuffer *buf = new_conv_frame (format, 0, &frame);
+  guint8 *data = GST_VIDEO_FRAME_PLANE_DATA (&frame, 0);
+  int stride = GST_VIDEO_FRAME_PLANE_STRIDE (&frame, 0);
+  int y_offset = GST_VIDEO_FRAME_COMP_POFFSET (&frame, 0);
+  GRand *rand = g_rand_new_with_seed (seed);
+
+  assert_int_equal (GST_VIDEO_FRAME_COMP_PSTRIDE (&frame, 0), 2);
+  assert_int_equal (y_offset, format == GST_VIDEO_FORMAT_YUY2 ? 0 : 1);
+  for (int y = 0; y < CONV_HEIGHT; y++) {
+    guint8 *row = data + y * stride;
+    for (int i = 0; i < stride; i++)
+      row[i] = g_rand_int_range (rand, 0, 256);
+    for (int x = 0; x < CONV_WIDTH; x++)
+      row[2 * x + y_offset] = plane[y * CONV_WIDTH + x];
+  }
+  g_rand_free (rand);
+  gst_video_frame_unmap (&frame);
+  return buf;
+}
+
+/* @plane as @bit_depth-bit samples in the low bits: each value shifted up, the bits below
+ * random (they are dropped again when shifting down). g_free() the result. */
+static guint16 *
+expand_to_16 (const guint8 *plane, guint bit_depth, guint32 seed)
+{
+  guint16 *samples = g_new (guint16, CONV_WIDTH * CONV_HEIGHT);
+  guint shift = bit_depth - 8;
+  GRand *rand = g_rand_new_with_seed (seed);
+
+  for (int i = 0; i < CONV_WIDTH * CONV_HEIGHT; i++)
+    samples[i] = (plane[i] << shift) | g_rand_int_range (rand, 0, 1 << shift);
+  g_rand_free (rand);
+  return samples;
+}
+
+/* The 8-bit plane @samples give when shifted down by @shift and clipped at 255. */
+static guint8 *
+shift_down (const guint16 *samples, guint shift)
+{
+  guint8 *plane = g_malloc (CONV_WIDTH * CONV_HEIGHT);
+
+  for (int i = 0; i < CONV_WIDTH * CONV_HEIGHT; i++)
+    plane[i] = MIN (samples[i] >> shift, 255);
+  return plane;
+}
+
+static guint8
+plane_max (const guint8 *plane)
+{
+  guint8 max = 0;
+
+  for (int i = 0; i < CONV_WIDTH * CONV_HEIGHT; i++)
+    max = MAX (max, plane[i]);
+  return max;
+}
+
+/* A harness with @format caps of the CONV_ size. @bit_depth is set unless it is 0 (auto, the
+ * default). */
+static GstHarness *
+new_conv_harness (const char *format, guint bit_depth)
+{
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  char *caps = g_strdup_printf ("video/x-raw,format=%s,width=%d,height=%d,framerate=30/1",
+      format, CONV_WIDTH, CONV_HEIGHT);
+
+  if (bit_depth != 0)
+    g_object_set (h->element, "bit-depth", bit_depth, NULL);
+  gst_harness_set_src_caps_str (h, caps);
+  g_free (caps);
+  return h;
+}
+
+static guint
+effective_bit_depth (GstHarness *h)
+{
+  guint bits;
+
+  g_object_get (h->element, "effective-bit-depth", &bits, NULL);
+  return bits;
+}
+
+/* The detections on a GRAY8 frame of @plane, checked against the rendered truth when
+ * @scene is given. Returns the output buffer (holding the meta). */
+static GstBuffer *
+detect_gray8 (const guint8 *plane, const RenderScene *scene)
+{
+  GstHarness *h = new_conv_harness ("GRAY8", 0);
+  GstBuffer *out = push_pull (h, gray8_frame (plane));
+  TagposeDetectionMeta *meta = gst_buffer_get_tagpose_detection_meta (out);
+
+  assert_non_null (meta);
+  assert_int_equal (meta->n_tags, 1);
+  assert_int_equal (meta->tags[0].id, TAG_ID);
+  if (scene) {
+    const TpLutTag *tag = tp_lut_get (scene->lut, 0);
+    double uv[4][2];
+
+    tp_camera_project (&scene->cam, &scene->pose, &tag->corners[0][0], 4, &uv[0][0]);
+    for (int c = 0; c < 4; c++) {
+      assert_double_near (meta->tags[0].corners[c][0], uv[c][0], RENDER_TOLERANCE_PX);
+      assert_double_near (meta->tags[0].corners[c][1], uv[c][1], RENDER_TOLERANCE_PX);
+    }
+  }
+  assert_int_equal (effective_bit_depth (h), 0);
+  gst_harness_teardown (h);
+  return out;
+}
+
+/* Same tags, ids, margins and coordinates, in the same image size. */
+static void
+assert_same_detections (GstBuffer *got, GstBuffer *expected)
+{
+  const TagposeDetectionMeta *a = gst_buffer_get_tagpose_detection_meta (got);
+  const TagposeDetectionMeta *b = gst_buffer_get_tagpose_detection_meta (expected);
+
+  assert_non_null (a);
+  assert_non_null (b);
+  assert_false (GST_META_FLAG_IS_SET (a, TAGPOSE_DETECTION_META_FLAG_FAILED));
+  assert_int_equal (a->width, b->width);
+  assert_int_equal (a->height, b->height);
+  assert_int_equal (a->n_tags, b->n_tags);
+  for (guint i = 0; i < a->n_tags; i++) {
+    assert_int_equal (a->tags[i].id, b->tags[i].id);
+    assert_int_equal (a->tags[i].hamming, b->tags[i].hamming);
+    assert_true (a->tags[i].decision_margin == b->tags[i].decision_margin);
+    for (int c = 0; c < 4; c++)
+      for (int k = 0; k < 2; k++)
+        assert_double_near (a->tags[i].corners[c][k], b->tags[i].corners[c][k],
+            SAME_PLANE_TOLERANCE_PX);
+    for (int k = 0; k < 2; k++)
+      assert_double_near (a->tags[i].center[k], b->tags[i].center[k], SAME_PLANE_TOLERANCE_PX);
+  }
+}
+
+/* GRAY16_LE at 16, 12 and 10 bits in the low bits: the default (auto) finds the bit depth
+ * and gives the GRAY8 detections; so does bit-depth set to it. A 12-bit camera does not come
+ * out 16 times too dark. */
+static void
+test_gray16_bit_depths (void **state)
+{
+  const guint depths[] = { 16, 12, 10 };
+  RenderScene scene;
+  guint8 *plane;
+  GstBuffer *expected;
+
+  scene_init (&scene);
+  plane = render_plane (&scene, 1.0);
+  /* Auto finds the depth only from a sample with the top bit set. */
+  assert_true (plane_max (plane) >= 128);
+  expected = detect_gray8 (plane, &scene);
+
+  for (guint i = 0; i < G_N_ELEMENTS (depths); i++) {
+    guint16 *samples = expand_to_16 (plane, depths[i], depths[i]);
+
+    for (guint explicit = 0; explicit < 2; explicit++) {
+      GstHarness *h = new_conv_harness ("GRAY16_LE", explicit ? depths[i] : 0);
+      GstBuffer *out;
+
+      print_message ("GRAY16_LE, %u bits, bit-depth=%u\n", depths[i],
+          explicit ? depths[i] : 0);
+      assert_int_equal (effective_bit_depth (h), 0);
+      out = push_pull (h, gray16_frame (samples));
+      assert_same_detections (out, expected);
+      assert_int_equal (effective_bit_depth (h), depths[i]);
+      gst_buffer_unref (out);
+      gst_harness_teardown (h);
+    }
+    g_free (samples);
+  }
+  gst_buffer_unref (expected);
+  g_free (plane);
+  scene_clear (&scene);
+}
+
+/* An explicit bit-depth is obeyed even when it does not fit the data: 10-bit samples read as
+ * 12 bits come out 4 times darker, 12-bit samples read as 10 bits are clipped at 255. */
+static void
+test_gray16_explicit_mismatch (void **state)
+{
+  const struct { guint data_bits, bit_depth; } cases[] = { { 10, 12 }, { 12, 10 } };
+  RenderScene scene;
+  guint8 *plane;
+
+  scene_init (&scene);
+  plane = render_plane (&scene, 1.0);
+  for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
+    guint16 *samples = expand_to_16 (plane, cases[i].data_bits, 3);
+    guint8 *converted = shift_down (samples, cases[i].bit_depth - 8);
+    GstBuffer *expected = detect_gray8 (converted, NULL);
+    GstHarness *h = new_conv_harness ("GRAY16_LE", cases[i].bit_depth);
+    GstBuffer *out = push_pull (h, gray16_frame (samples));
+
+    print_message ("%u-bit samples, bit-depth=%u\n", cases[i].data_bits, cases[i].bit_depth);
+    assert_same_detections (out, expected);
+    assert_int_equal (effective_bit_depth (h), cases[i].bit_depth);
+    gst_buffer_unref (out);
+    gst_buffer_unref (expected);
+    gst_harness_teardown (h);
+    g_free (converted);
+    g_free (samples);
+  }
+  g_free (plane);
+  scene_clear (&scene);
+}
+
+/* Auto over a stream of 12-bit frames: a dark first frame (samples < 2048) is read as 11 bits;
+ * a bright frame raises the estimate to 12 and is itself converted unclipped; a dark frame
+ * after it keeps 12 bits (the mapping does not follow the scene). New caps start afresh, from
+ * their depth field when they have one. */
+static void
+test_gray16_auto_grows (void **state)
+{
+  RenderScene scene;
+  guint8 *dark, *bright, *dark_at_11;
+  guint16 *dark12, *bright12;
+  GstBuffer *expected_dark, *expected_dark_at_11, *expected_bright, *out;
+  GstHarness *h;
+
+  scene_init (&scene);
+  dark = render_plane (&scene, 0.45);
+  bright = render_plane (&scene, 1.0);
+  assert_true (plane_max (dark) < 128 && plane_max (dark) >= 64);
+  dark12 = expand_to_16 (dark, 12, 1);
+  bright12 = expand_to_16 (bright, 12, 2);
+  dark_at_11 = shift_down (dark12, 3);
+  expected_dark = detect_gray8 (dark, NULL);
+  expected_dark_at_11 = detect_gray8 (dark_at_11, NULL);
+  expected_bright = detect_gray8 (bright, &scene);
+
+  h = new_conv_harness ("GRAY16_LE", 0);
+  out = push_pull (h, gray16_frame (dark12));
+  assert_same_detections (out, expected_dark_at_11);
+  assert_int_equal (effective_bit_depth (h), 11);
+  gst_buffer_unref (out);
+
+  out = push_pull (h, gray16_frame (bright12));
+  assert_same_detections (out, expected_bright);
+  assert_int_equal (effective_bit_depth (h), 12);
+  gst_buffer_unref (out);
+
+  out = push_pull (h, gray16_frame (dark12));
+  assert_same_detections (out, expected_dark);
+  assert_int_equal (effective_bit_depth (h), 12);
+  gst_buffer_unref (out);
+
+  /* Other caps (a frame-rate change stands for a new camera mode) restart the estimate. */
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY16_LE,width=149,height=110,"
+      "framerate=15/1");
+  assert_int_equal (effective_bit_depth (h), 0);
+  out = push_pull (h, gray16_frame (dark12));
+  assert_same_detections (out, expected_dark_at_11);
+  assert_int_equal (effective_bit_depth (h), 11);
+  gst_buffer_unref (out);
+
+  /* Setting bit-depth while playing applies at the next frame. */
+  g_object_set (h->element, "bit-depth", 12, NULL);
+  out = push_pull (h, gray16_frame (dark12));
+  assert_same_detections (out, expected_dark);
+  assert_int_equal (effective_bit_depth (h), 12);
+  gst_buffer_unref (out);
+
+  /* Auto again, with aravissrc's depth field in the caps: 12 bits from the first frame. */
+  g_object_set (h->element, "bit-depth", 0, NULL);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY16_LE,depth=12,width=149,"
+      "height=110,framerate=15/1");
+  out = push_pull (h, gray16_frame (dark12));
+  assert_same_detections (out, expected_dark);
+  assert_int_equal (effective_bit_depth (h), 12);
+  gst_buffer_unref (out);
+  gst_harness_teardown (h);
+
+  gst_buffer_unref (expected_dark);
+  gst_buffer_unref (expected_dark_at_11);
+  gst_buffer_unref (expected_bright);
+  g_free (dark_at_11);
+  g_free (dark12);
+  g_free (bright12);
+  g_free (dark);
+  g_free (bright);
+  scene_clear (&scene);
+}
+
+/* YUY2 and UYVY with random chroma: detected on their luma, as GRAY8. */
+static void
+test_packed_yuv (void **state)
+{
+  const GstVideoFormat formats[] = { GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_UYVY };
+  RenderScene scene;
+  guint8 *plane;
+  GstBuffer *expected;
+
+  scene_init (&scene);
+  plane = render_plane (&scene, 1.0);
+  expected = detect_gray8 (plane, &scene);
+  for (guint i = 0; i < G_N_ELEMENTS (formats); i++) {
+    const char *name = gst_video_format_to_string (formats[i]);
+    GstHarness *h = new_conv_harness (name, 0);
+
+    print_message ("format %s\n", name);
+    /* Two frames with different chroma: the reused plane holds the new frame's luma. */
+    for (guint32 seed = 1; seed <= 2; seed++) {
+      GstBuffer *out = push_pull (h, packed_frame (formats[i], plane, seed));
+
+      assert_same_detections (out, expected);
+      gst_buffer_unref (out);
+    }
+    assert_int_equal (effective_bit_depth (h), 0);
+    gst_harness_teardown (h);
+  }
+  gst_buffer_unref (expected);
+  g_free (plane);
+  scene_clear (&scene);
+}
+
+/* The converted plane follows a change of frame size: a small frame first, then the tag at
+ * the larger CONV_ size (a plane kept at the small size would overflow). */
+static void
+test_conversion_size_change (void **state)
+{
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  RenderScene scene;
+  guint8 *plane;
+  GstBuffer *expected, *small, *out;
+  GstVideoInfo info;
+
+  scene_init (&scene);
+  plane = render_plane (&scene, 1.0);
+  expected = detect_gray8 (plane, NULL);
+
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=UYVY,width=40,height=30,framerate=30/1");
+  gst_video_info_set_format (&info, GST_VIDEO_FORMAT_UYVY, 40, 30);
+  small = gst_buffer_new_allocate (NULL, info.size, NULL);
+  gst_buffer_memset (small, 0, 128, info.size);
+  out = push_pull (h, small);
+  assert_int_equal (gst_buffer_get_tagpose_detection_meta (out)->width, 40);
+  assert_int_equal (gst_buffer_get_tagpose_detection_meta (out)->n_tags, 0);
+  gst_buffer_unref (out);
+
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=UYVY,width=149,height=110,"
+      "framerate=30/1");
+  out = push_pull (h, packed_frame (GST_VIDEO_FORMAT_UYVY, plane, 9));
+  assert_same_detections (out, expected);
+  gst_buffer_unref (out);
+
+  gst_harness_teardown (h);
+  gst_buffer_unref (expected);
+  g_free (plane);
+  scene_clear (&scene);
+}
+
 int
 main (void)
 {
@@ -417,6 +916,11 @@ main (void)
     cmocka_unit_test (test_border),
     cmocka_unit_test (test_property_defaults_and_ranges),
     cmocka_unit_test (test_detector_error),
+    cmocka_unit_test (test_gray16_bit_depths),
+    cmocka_unit_test (test_gray16_explicit_mismatch),
+    cmocka_unit_test (test_gray16_auto_grows),
+    cmocka_unit_test (test_packed_yuv),
+    cmocka_unit_test (test_conversion_size_change),
   };
 
   gst_init (NULL, NULL);

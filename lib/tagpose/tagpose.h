@@ -5,6 +5,7 @@
 #include "tp-pose.h"
 #include "tp-camera.h"
 #include "tp-detect.h"
+#include "tp-refine.h"
 #include "tp-lut.h"
 #include "tp-pnp.h"
 #include "tp-fusion.h"

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <glib.h>
+#include "tp-camera.h"
 
 G_BEGIN_DECLS
 
@@ -23,12 +24,18 @@ typedef struct {
   double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
   int max_hamming;           /* corrected bit errors accepted, 0..3 (libapriltag's bits_corrected) */
   double min_margin;         /* detections below this decision margin are dropped */
-  double border_px;          /* detections with a corner closer than this to the image edge are
+  double border_px;          /* detections whose corners or white quiet zone (the whole tag, by
+                                its homography) come closer than this to the image edge are
                                 dropped: libapriltag fits cut tags to the image edge (px, OpenCV) */
+  gboolean refine_corners;   /* after libapriltag, fit the black square's edges to sub-pixel
+                                accuracy (tp-refine.h): libapriltag's corners scatter 0.05-0.2 px
+                                and sit ~0.05 px outwards, which biases z; default TRUE */
+  const TpCamera *camera;    /* borrowed, may be NULL: lens model for the edge fit, so that edges
+                                are straight in undistorted pixels; must outlive the detector */
 } TpDetectorParams;
 
 /* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
- * max hamming 2, min margin 0, border 4 px. */
+ * max hamming 2, min margin 0, border 4 px, corner refinement on, no camera. */
 void tp_detector_params_init (TpDetectorParams *p);
 
 /* One detected tag. Plain value type. Pixel coordinates in OpenCV convention. */
@@ -39,6 +46,8 @@ typedef struct {
   double center[2];       /* tag centre, px */
   double corners[4][2];   /* corners in libapriltag order, px */
   double H[9];            /* homography from tag square [-1,1]^2 to pixels, row-major */
+  gboolean refined;       /* TRUE when tagpose's edge fit replaced libapriltag's corners
+                             (FALSE: refinement off, or it failed and libapriltag's are kept) */
 } TpDetection;
 
 typedef struct _TpDetector TpDetector;

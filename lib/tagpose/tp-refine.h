@@ -4,12 +4,14 @@
  * libapriltag's: corner i is the image of (-1, 1), (1, 1), (1, -1), (-1, -1) of the tag square
  * [-1, 1]², and edge i runs from corner i to corner i + 1 (mod 4).
  *
- * Method: each edge is sampled along its length (away from the corners); at every sample the
- * edge is located along the normal as the centroid of the intensity step (the integral of the
- * normalised profile over a window centred on the current edge), which is exact for a straight
- * edge under any symmetric blur and area-sampled pixels, whatever the sub-pixel phase. A total
- * least-squares line per edge (one robust rejection round) and the intersections of adjacent
- * lines give the corners; the windows are re-centred on the new lines until the corners settle.
+ * Method: each edge is sampled along its length, away from the corners. At every sample a
+ * window of whole-pixel steps along the pixel row or column nearest to the edge normal gives
+ * the edge's crossing as the centroid of the intensity step (the sum of the normalised
+ * profile), which is exact for a straight edge in an area-sampled image under any symmetric
+ * blur, at any angle and sub-pixel phase; the inner and outer levels are read half a module
+ * off the edge and fitted along it. A total least-squares line per edge (one robust rejection
+ * round) and the intersections of adjacent lines give the corners; a second pass re-centres the
+ * windows on the new lines. With a camera model the lines are fitted in undistorted pixels.
  */
 #pragma once
 
@@ -23,14 +25,16 @@ typedef struct {
   double width_at_border;     /* modules across the quad: libapriltag's family->width_at_border
                                  (8 for tag36h11), >= 3; the module sets where the inner and
                                  outer levels are read (half a module off the edge) */
-  double max_halfwidth_px;    /* longest half-length of the window along the edge normal, px;
-                                 the window is also at most 0.4 module; must cover the blur
-                                 (>= ~3.5 sigma), default 4 */
+  double max_halfwidth_px;    /* how far the window may reach across the edge, px (also at
+                                 most 0.4 module; whole pixels along the row or column), and
+                                 how far the level reads keep from the module edges: should
+                                 cover the blur (>= ~3.5 sigma), default 3 */
   double sample_step_px;      /* spacing of the samples along an edge, px, > 0, default 1.5 */
-  double end_fraction;        /* fraction of each edge left out at either end (corner rounding),
-                                 0..0.4, default 0.15 */
-  double min_contrast;        /* least mean |outer - inner| level per edge, DN, default 10 */
-  int max_passes;             /* passes (each re-centres the windows), >= 1, default 3; stops
+  double end_modules;         /* length of each edge left out at either end (corner rounding),
+                                 modules, 0..0.4 width_at_border, default 0.5 */
+  double min_contrast;        /* least |outer - inner| level difference anywhere along an edge
+                                 (levels fitted along it), DN, default 10 */
+  int max_passes;             /* passes (each re-centres the windows), >= 1, default 2; stops
                                  early once no corner moves by more than 1e-4 px */
   const TpCamera *camera;     /* borrowed, may be NULL: its distortion is removed so that edges
                                  are fitted as straight lines; NULL = distortion-free image */
@@ -53,9 +57,9 @@ typedef struct {
  * (@stride bytes per row, >= @width). The seed must be within about the window half-length of
  * the truth (libapriltag's corners are). On success the corners are replaced and @stats (may be
  * NULL) is filled. Fails with TP_ERROR_DEGENERATE, corners untouched, when the quad is not a
- * convex quad of at least 2 px per module, when an edge's window or level points leave the image,
- * when an edge has too little contrast or too few consistent samples, or when a corner would
- * move farther than the window half-length; TP_ERROR_INVALID_ARG for bad arguments. */
+ * convex quad of at least 2.5 px per module, when an edge's window or level reads leave the
+ * image, when an edge has too little contrast or too few consistent samples, or when a corner
+ * would move farther than the window reaches; TP_ERROR_INVALID_ARG for bad arguments. */
 gboolean tp_refine_quad (const guint8 *data, int width, int height, int stride,
     double corners[4][2], const TpRefineParams *params, TpRefineStats *stats, GError **error);
 

@@ -1,0 +1,713 @@
+/* test-calib.c — camera and array calibration on rendered views of a 9×9 tag36h11 array.
+ *
+ * A small camera (800×640 px, f = 4000 px, radial and tangential distortion) sees the paper's
+ * array geometry (2.4 mm tags, 1.3 mm gaps) from 110–130 mm in 12 views tilted 10–15°.
+ * The frames go through the real renderer and detector; the calibration must give back the
+ * camera, eq. (17) the focal length from a known distance, and the array calibration a tag
+ * displaced on purpose.
+ */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+#include <sys/wait.h>
+
+#include "tagpose/tagpose.h"
+#include "tagpose/tp-calib.h"
+#include "tagpose/tp-refine.h"
+#include "tp-test-util.h"
+
+#define CAM_W 800
+#define CAM_H 640
+#define CAM_F 4000.0
+#define CENTRE_X ((CAM_W - 1) / 2.0)
+#define CENTRE_Y ((CAM_H - 1) / 2.0)
+#define N_VIEWS 15
+#define OFFSET_X 406.3
+#define OFFSET_Y 312.8
+#define PIXEL_MM 0.00345
+/* The bounds: focal length within 0.05 %, principal point within 0.5 px. */
+#define FOCAL_TOL 5e-4
+#define PP_TOL_PX 0.5
+/* The displaced tag of the array test: 40 µm, -30 µm, rotated 0.5° about its normal. */
+#define MOVED_TAG 30
+#define MOVED_DX 0.040
+#define MOVED_DY -0.030
+#define MOVED_RZ_DEG 0.5
+
+#define assert_near(a, b, tol) do { \
+    double a_ = (a), b_ = (b); \
+    if (!(fabs (a_ - b_) <= (tol))) \
+      fail_msg ("%s = %.10g, %s = %.10g, tolerance %g", #a, a_, #b, b_, (double) (tol)); \
+  } while (0)
+
+#define assert_error(err, c) do { \
+    if ((err) == NULL || (err)->domain != TP_ERROR || (err)->code != (c)) \
+      fail_msg ("expected error code %d, got %s", (int) (c), (err) ? (err)->message : "none"); \
+    g_clear_error (&(err)); \
+  } while (0)
+
+typedef struct {
+  TpLut *lut;                 /* nominal array */
+  TpDetector *det;
+  char *dir;                  /* the rendered frames */
+} Fixture;
+
+static void
+truth_camera (TpCamera *cam, double cx, double cy)
+{
+  static const double dist[5] = { -0.3, 1.2, 1e-3, -8e-4, 0.0 };
+  tp_camera_init_pinhole (cam, CAM_W, CAM_H, CAM_F, CAM_F, cx, cy);
+  cam->n_dist = 5;
+  memcpy (cam->dist, dist, sizeof (dist));
+}
+
+/* View @i: tilted 10, 12.5 or 15° about an axis turning with i, turned about z, 110–130 mm. */
+static void
+view_pose (int i, TpPose *p)
+{
+  double axis = 2 * G_PI * i / N_VIEWS, tilt = 10.0 + 2.5 * (i % 3);
+  tp_pose_from_xyz_euler_deg (1.5 * cos (3 * axis), 1.2 * sin (2 * axis),
+      110.0 + 20.0 * (i % 4) / 3.0, tilt * cos (axis), tilt * sin (axis),
+      -30.0 + 60.0 * i / N_VIEWS, p);
+}
+
+/* The fronto-parallel reference view of eq. (17). */
+static void
+fronto_pose (TpPose *p)
+{
+  tp_pose_from_xyz_euler_deg (0.3, -0.2, 120.0, 0, 0, 0, p);
+}
+
+static char *
+frame_path (const Fixture *f, const char *set, int i)
+{
+  char name[64];
+  g_snprintf (name, sizeof (name), "%s-%02d.png", set, i);
+  return g_build_filename (f->dir, name, NULL);
+}
+
+/* Renders @lut at @pose through @cam with 1 DN of noise into frame @i of @set. */
+static void
+render_frame (const Fixture *f, const TpLut *lut, const TpCamera *cam, const TpPose *pose,
+    const char *set, int i, guint8 *img)
+{
+  GError *error = NULL;
+  TpRenderParams rp;
+  char *path = frame_path (f, set, i);
+
+  tp_render_params_init (&rp);
+  rp.noise_sigma = 1.0;
+  rp.seed = g_str_hash (set) + (guint) i;
+  assert_true (tp_render (lut, cam, pose, &rp, img, CAM_W, &error));
+  assert_true (tp_write_png_gray8 (path, img, CAM_W, CAM_H, CAM_W, &error));
+  assert_null (error);
+  g_free (path);
+}
+
+/* The N_VIEWS tilted views of @set. */
+static void
+render_set (const Fixture *f, const TpLut *lut, const TpCamera *cam, const char *set)
+{
+  guint8 *img = g_malloc (CAM_W * CAM_H);
+  for (int i = 0; i < N_VIEWS; i++) {
+    TpPose pose;
+    view_pose (i, &pose);
+    render_frame (f, lut, cam, &pose, set, i, img);
+  }
+  g_free (img);
+}
+
+static int
+setup (void **state)
+{
+  Fixture *f = g_new0 (Fixture, 1);
+  GError *error = NULL;
+  TpDetectorParams dp;
+  TpCamera cam;
+  TpPose pose;
+  guint8 *img = g_malloc (CAM_W * CAM_H);
+
+  f->lut = tp_lut_new_grid ("tag36h11", "mm", 9, 9, 2.4, 1.3, 0, &error);
+  tp_detector_params_init (&dp);
+  f->det = tp_detector_new (&dp, &error);
+  assert_null (error);
+  f->dir = tp_test_tmpdir ();
+  truth_camera (&cam, CENTRE_X, CENTRE_Y);
+  render_set (f, f->lut, &cam, "centred");
+  fronto_pose (&pose);
+  render_frame (f, f->lut, &cam, &pose, "fronto", 0, img);
+  truth_camera (&cam, OFFSET_X, OFFSET_Y);
+  render_set (f, f->lut, &cam, "offset");
+  g_free (img);
+  *state = f;
+  return 0;
+}
+
+static int
+teardown (void **state)
+{
+  Fixture *f = *state;
+  tp_lut_free (f->lut);
+  tp_detector_free (f->det);
+  tp_test_rmtree (f->dir);
+  g_free (f->dir);
+  g_free (f);
+  return 0;
+}
+
+/* A session on @lut over the frames of @set, corners refined. */
+static TpCalib *
+session (const Fixture *f, const TpLut *lut, const char *set)
+{
+  GError *error = NULL;
+  TpCalib *c = tp_calib_new (lut, 0, 0, &error);
+
+  assert_non_null (c);
+  for (int i = 0; i < N_VIEWS; i++) {
+    char *path = frame_path (f, set, i);
+    TpCalibViewInfo vi;
+    assert_int_equal (tp_calib_add_image (c, f->det, TRUE, path, &error), i);
+    assert_true (tp_calib_get_view (c, (guint) i, &vi));
+    assert_true (vi.n_tags >= 8);
+    g_free (path);
+  }
+  return c;
+}
+
+/* Largest pixel difference between the two cameras' images of the rays through a grid over
+ * the image: distortion, focal length and principal point together. */
+static double
+image_difference_px (const TpCamera *a, const TpCamera *b)
+{
+  double worst = 0.0;
+  for (int v = 0; v <= CAM_H; v += CAM_H / 8)
+    for (int u = 0; u <= CAM_W; u += CAM_W / 8) {
+      double ray[2], X[3], uv_a[2], uv_b[2];
+      tp_camera_pixel_to_ray (a, u - 0.5, v - 0.5, ray);
+      X[0] = ray[0];
+      X[1] = ray[1];
+      X[2] = 1.0;
+      tp_camera_project (a, NULL, X, 1, uv_a);
+      tp_camera_project (b, NULL, X, 1, uv_b);
+      worst = MAX (worst, hypot (uv_a[0] - uv_b[0], uv_a[1] - uv_b[1]));
+    }
+  return worst;
+}
+
+static void
+print_camera (const char *what, const TpCalib *c)
+{
+  const TpCamera *cam = tp_calib_get_camera (c);
+  print_message ("%s: f %.3f/%.3f (%+.4f %%) c %.3f %.3f rms %.4f px dist %.4g %.4g %.4g %.4g %.4g\n",
+      what, cam->K[0], cam->K[4], 100 * (cam->K[0] / CAM_F - 1), cam->K[2], cam->K[5],
+      tp_calib_rms_px (c), cam->dist[0], cam->dist[1], cam->dist[2], cam->dist[3],
+      cam->dist[4]);
+}
+
+/* ---- camera calibration ---- */
+
+static void
+test_fixed_principal_point (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpCalib *c = session (f, f->lut, "centred");
+  TpCalibOptions o;
+  TpCamera truth;
+  const TpCamera *cam;
+  double std[4];
+
+  tp_calib_options_init (&o);
+  assert_true (tp_calib_camera (c, &o, &error));
+  assert_null (error);
+  cam = tp_calib_get_camera (c);
+  print_camera ("opencv, fixed centre", c);
+  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_true (cam->K[0] == cam->K[4]);
+  assert_true (cam->K[2] == CENTRE_X && cam->K[5] == CENTRE_Y);
+  assert_int_equal (cam->n_dist, 5);
+  assert_true (tp_calib_rms_px (c) < 0.15);
+  truth_camera (&truth, CENTRE_X, CENTRE_Y);
+  assert_true (image_difference_px (&truth, cam) < 0.15);
+  /* OpenCV's standard deviations: the focal length is free, the centre fixed. */
+  assert_true (tp_calib_get_std_intrinsics (c, std));
+  assert_true (std[0] > 0 && std[0] < 2.0 && std[2] == 0 && std[3] == 0);
+
+  for (guint i = 0; i < tp_calib_n_views (c); i++) {
+    TpCalibViewInfo vi;
+    TpPose truth_pose;
+    assert_true (tp_calib_get_view (c, i, &vi));
+    view_pose ((int) i, &truth_pose);
+    assert_true (vi.solved);
+    assert_true (vi.rms_px < 0.3);
+    assert_near (vi.array_in_camera.t[2], truth_pose.t[2], 0.1);
+  }
+  assert_false (tp_calib_get_view (c, N_VIEWS, &(TpCalibViewInfo) { 0 }));
+  tp_calib_free (c);
+}
+
+static void
+test_free_principal_point (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpCalib *c = session (f, f->lut, "offset");
+  TpCalibOptions o;
+  TpCamera truth;
+  const TpCamera *cam;
+
+  tp_calib_options_init (&o);
+  o.fix_principal_point = FALSE;
+  assert_true (tp_calib_camera (c, &o, &error));
+  cam = tp_calib_get_camera (c);
+  print_camera ("opencv, free centre", c);
+  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_near (cam->K[2], OFFSET_X, PP_TOL_PX);
+  assert_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
+  truth_camera (&truth, OFFSET_X, OFFSET_Y);
+  assert_true (image_difference_px (&truth, cam) < 0.3);
+
+  /* The Ceres bundle from there lands on the same camera. */
+  o.bundle = TRUE;
+  assert_true (tp_calib_camera (c, &o, &error));
+  print_camera ("ceres huber, free centre", c);
+  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_near (cam->K[2], OFFSET_X, PP_TOL_PX);
+  assert_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
+  tp_calib_free (c);
+}
+
+/* The refined corners of LUT tags in @path, as tp_calib_add_image finds them. */
+static GArray *
+detect_refined (const Fixture *f, const char *path)
+{
+  GError *error = NULL;
+  int w, h;
+  guint8 *img = tp_read_png_gray8 (path, &w, &h, &error);
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  TpRefineParams rp;
+  guint kept = 0;
+
+  assert_non_null (img);
+  assert_true (tp_detector_detect (f->det, img, w, h, w, dets, NULL, &error));
+  tp_refine_params_init (&rp);
+  for (guint i = 0; i < dets->len; i++) {
+    TpDetection d = g_array_index (dets, TpDetection, i);
+    if (tp_lut_find (f->lut, d.id) && tp_refine_quad (img, w, h, w, d.corners, &rp, NULL, NULL))
+      g_array_index (dets, TpDetection, kept++) = d;
+  }
+  g_array_set_size (dets, kept);
+  g_free (img);
+  return dets;
+}
+
+/* One tag is moved by 3 px in every fourth view: the rejection drops exactly those, and the
+ * robust bundle without rejection still finds the camera. */
+static void
+test_outliers (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpCalib *c = tp_calib_new (f->lut, CAM_W, CAM_H, &error);
+  TpCalibOptions o;
+  const TpCamera *cam;
+
+  for (int i = 0; i < N_VIEWS; i++) {
+    char *path = frame_path (f, "centred", i);
+    GArray *d = detect_refined (f, path);
+    if (i % 4 == 1)
+      for (int k = 0; k < 4; k++)
+        g_array_index (d, TpDetection, d->len / 2).corners[k][0] += 3.0;
+    assert_int_equal (tp_calib_add_view (c, path, (TpDetection *) d->data, (int) d->len,
+            &error), i);
+    g_array_unref (d);
+    g_free (path);
+  }
+  tp_calib_options_init (&o);
+  assert_true (tp_calib_camera (c, &o, &error));
+  print_camera ("opencv with rejection", c);
+  cam = tp_calib_get_camera (c);
+  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  for (guint i = 0; i < tp_calib_n_views (c); i++) {
+    TpCalibViewInfo vi;
+    tp_calib_get_view (c, i, &vi);
+    assert_int_equal (vi.n_rejected, i % 4 == 1);
+    assert_true (vi.max_px < 0.1);
+  }
+
+  o.max_reject_rounds = 0;
+  o.bundle = TRUE;
+  assert_true (tp_calib_camera (c, &o, &error));
+  print_camera ("ceres huber, no rejection", c);
+  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  for (guint i = 0; i < tp_calib_n_views (c); i++) {
+    TpCalibViewInfo vi;
+    tp_calib_get_view (c, i, &vi);
+    assert_int_equal (vi.n_rejected, 0);
+    /* The moved corners stay about 3 px off: the loss did not let them bend the camera. */
+    if (i % 4 == 1)
+      assert_true (vi.max_px > 2.5);
+  }
+  tp_calib_free (c);
+}
+
+/* Eq. (17): the focal length held 2 % off, then found from the known sensor-to-array length. */
+static void
+test_distance (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpCalib *c = session (f, f->lut, "centred");
+  TpCalibOptions o;
+  TpPose ref_pose;
+  int ref;
+  double b, L;
+
+  {
+    char *path = frame_path (f, "fronto", 0);
+    ref = tp_calib_add_image (c, f->det, TRUE, path, &error);
+    g_free (path);
+  }
+  assert_int_equal (ref, N_VIEWS);
+  tp_calib_options_init (&o);
+  o.fx = 0.98 * CAM_F;
+  o.fix_focal = TRUE;
+  assert_true (tp_calib_camera (c, &o, &error));
+  assert_true (tp_calib_get_camera (c)->K[0] == o.fx);
+  print_camera ("focal held 2 % low", c);
+
+  fronto_pose (&ref_pose);
+  L = ref_pose.t[2] + CAM_F * PIXEL_MM;
+  o.fix_focal = FALSE;
+  assert_true (tp_calib_distance (c, &o, &ref, 1, L, PIXEL_MM, &b, &error));
+  assert_null (error);
+  print_camera ("eq. (17)", c);
+  print_message ("eq. (17): b = %.4f px (%+.4f %%)\n", b, 100 * (b / CAM_F - 1));
+  assert_near (b / CAM_F, 1.0, FOCAL_TOL);
+  assert_true (tp_calib_get_camera (c)->K[0] == b);
+  assert_true (tp_calib_get_camera (c)->K[4] == b);
+
+  /* Later steps keep b, even when asked to estimate the focal length. */
+  o.bundle = TRUE;
+  assert_true (tp_calib_camera (c, &o, &error));
+  assert_true (tp_calib_get_camera (c)->K[0] == b);
+
+  /* A length 1 mm longer moves b by 1 mm / (g/b + px). */
+  {
+    double b_long;
+    assert_true (tp_calib_distance (c, &o, &ref, 1, L + 1.0, PIXEL_MM, &b_long, &error));
+    assert_near (b_long - b, 1.0 / (ref_pose.t[2] / CAM_F + PIXEL_MM), 0.5);
+  }
+
+  /* Bad arguments. */
+  assert_false (tp_calib_distance (c, &o, &ref, 1, -1.0, PIXEL_MM, &b, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_false (tp_calib_distance (c, &o, &ref, 1, L, 0.0, &b, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_false (tp_calib_distance (c, &o, (int[]) { 99 }, 1, L, PIXEL_MM, &b, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_false (tp_calib_distance (c, &o, &ref, 0, L, PIXEL_MM, &b, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  tp_calib_free (c);
+}
+
+/* ---- array calibration ---- */
+
+static void
+test_displaced_tag (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpLut *truth_lut = tp_lut_new ("tag36h11", "mm", &error), *corrected;
+  TpCalib *c;
+  TpCalibOptions o;
+  TpCamera cam;
+  TpCalibTagInfo ti;
+  char *dir, *path;
+  int n_refined = 0;
+  double moved_raw_um = INFINITY, moved_gauged_um = INFINITY;
+  double worst_raw_um = 0.0, worst_gauged_um = 0.0;
+
+  /* The nominal grid with tag MOVED_TAG shifted and turned. */
+  for (guint j = 0; j < tp_lut_size (f->lut); j++) {
+    const TpLutTag *tag = tp_lut_get (f->lut, j);
+    TpPose p = tag->tag_in_array;
+    if (tag->id == MOVED_TAG) {
+      double xyz[3];
+      tp_pose_to_xyz_euler_deg (&p, xyz, NULL);
+      tp_pose_from_xyz_euler_deg (xyz[0] + MOVED_DX, xyz[1] + MOVED_DY, xyz[2], 0, 0,
+          MOVED_RZ_DEG, &p);
+    }
+    assert_true (tp_lut_add_tag (truth_lut, tag->id, tag->size, &p, 1.0, &error));
+  }
+  truth_camera (&cam, CENTRE_X, CENTRE_Y);
+  render_set (f, truth_lut, &cam, "displaced");
+
+  c = session (f, f->lut, "displaced");
+  tp_calib_options_init (&o);
+  assert_true (tp_calib_camera (c, &o, &error));
+  print_camera ("camera on the nominal LUT", c);
+  assert_true (tp_calib_array (c, &o, &error));
+  assert_null (error);
+  print_camera ("camera with the array", c);
+  assert_near (tp_calib_get_camera (c)->K[0] / CAM_F, 1.0, FOCAL_TOL);
+
+  /* The gauge keeps the mean of the refined tags' corners where the LUT has it, so the moved
+   * tag's shift d shows as d·(1 - 1/n) and every other refined tag moves by -d/n. */
+  for (guint j = 0; tp_calib_get_tag (c, j, &ti); j++)
+    n_refined += ti.refined;
+  assert_true (n_refined >= 30);
+  for (guint j = 0; tp_calib_get_tag (c, j, &ti); j++) {
+    const double d[3] = { MOVED_DX, MOVED_DY, 0.0 };
+    double raw = 0.0, gauged = 0.0;
+    if (!ti.refined) {
+      assert_true (ti.shift[0] == 0 && ti.shift[1] == 0 && ti.shift[2] == 0);
+      continue;
+    }
+    for (int a = 0; a < 3; a++) {
+      double truth = ti.id == MOVED_TAG ? d[a] : 0.0;
+      raw = MAX (raw, fabs (ti.shift[a] - truth));
+      gauged = MAX (gauged, fabs (ti.shift[a] - (truth - d[a] / n_refined)));
+    }
+    if (ti.id == MOVED_TAG) {
+      print_message ("tag %d: shift %.2f %.2f %.2f um (true %.0f %.0f 0), rotation %.4f deg "
+          "(true %.2f), %d views\n", ti.id, 1000 * ti.shift[0], 1000 * ti.shift[1],
+          1000 * ti.shift[2], 1000 * MOVED_DX, 1000 * MOVED_DY, ti.rotation_deg, MOVED_RZ_DEG,
+          ti.n_views);
+      assert_int_equal (ti.n_views, N_VIEWS);
+      assert_near (ti.rotation_deg, MOVED_RZ_DEG, 0.02);
+      moved_raw_um = 1000 * raw;
+      moved_gauged_um = 1000 * gauged;
+    } else {
+      worst_raw_um = MAX (worst_raw_um, 1000 * raw);
+      worst_gauged_um = MAX (worst_gauged_um, 1000 * gauged);
+    }
+  }
+  print_message ("%d tags refined; largest error of the moved tag %.2f um (%.2f um against the "
+      "gauge's expectation), of the others %.2f um (%.2f um)\n", n_refined, moved_raw_um,
+      moved_gauged_um, worst_raw_um, worst_gauged_um);
+  assert_true (moved_raw_um < 3.0 && worst_raw_um < 3.0);
+  assert_true (moved_gauged_um < 1.0 && worst_gauged_um < 1.5);
+  assert_true (tp_calib_rms_px (c) < 0.15);
+
+  /* The corrected LUT carries the refined poses and reads back. */
+  corrected = tp_calib_corrected_lut (c, &error);
+  assert_non_null (corrected);
+  dir = tp_test_tmpdir ();
+  path = g_build_filename (dir, "corrected.lut", NULL);
+  assert_true (tp_lut_save (corrected, path, &error));
+  tp_lut_free (corrected);
+  corrected = tp_lut_load (path, &error);
+  assert_non_null (corrected);
+  assert_int_equal (tp_lut_size (corrected), tp_lut_size (f->lut));
+  {
+    const TpLutTag *moved = tp_lut_find (corrected, MOVED_TAG);
+    const TpLutTag *nominal = tp_lut_find (f->lut, MOVED_TAG);
+    assert_near (moved->tag_in_array.t[0] - nominal->tag_in_array.t[0], MOVED_DX, 0.003);
+    assert_near (moved->size, nominal->size, 1e-9);
+  }
+  tp_lut_free (corrected);
+  tp_test_rmtree (dir);
+  g_free (dir);
+  g_free (path);
+
+  tp_calib_free (c);
+
+  /* With the true camera given and held, the same tag comes out the same. */
+  c = tp_calib_new (f->lut, CAM_W, CAM_H, &error);
+  assert_true (tp_calib_set_camera (c, &cam, &error));
+  for (int i = 0; i < N_VIEWS; i++) {
+    char *frame = frame_path (f, "displaced", i);
+    assert_int_equal (tp_calib_add_image (c, f->det, TRUE, frame, &error), i);
+    g_free (frame);
+  }
+  o.array_fix_camera = TRUE;
+  assert_true (tp_calib_array (c, &o, &error));
+  assert_memory_equal (tp_calib_get_camera (c), &cam, sizeof (cam));
+  for (guint j = 0; tp_calib_get_tag (c, j, &ti); j++)
+    if (ti.id == MOVED_TAG) {
+      print_message ("camera held: tag %d shift %.2f %.2f %.2f um\n", ti.id,
+          1000 * ti.shift[0], 1000 * ti.shift[1], 1000 * ti.shift[2]);
+      assert_true (ti.refined);
+      assert_near (ti.shift[0], MOVED_DX * (1 - 1.0 / n_refined), 0.001);
+      assert_near (ti.shift[1], MOVED_DY * (1 - 1.0 / n_refined), 0.001);
+    }
+  tp_calib_free (c);
+  tp_lut_free (truth_lut);
+}
+
+/* ---- the tool ---- */
+
+/* Runs tagpose-calibrate with @args (NULL-terminated) and the frames of @set; returns its exit
+ * status, its standard output in @out (may be NULL). */
+static int
+run_tool (const Fixture *f, const char *const *args, const char *set, char **out)
+{
+  const char *tools = g_getenv ("TAGPOSE_TOOLS_DIR");
+  char *tool = g_build_filename (tools ? tools : "tools", "tagpose-calibrate", NULL);
+  GPtrArray *argv = g_ptr_array_new_with_free_func (g_free);
+  GError *error = NULL;
+  char *out_text = NULL;
+  int status = -1;
+
+  g_ptr_array_add (argv, tool);
+  for (int i = 0; args[i] != NULL; i++)
+    g_ptr_array_add (argv, g_strdup (args[i]));
+  for (int i = 0; set != NULL && i < N_VIEWS; i++)
+    g_ptr_array_add (argv, frame_path (f, set, i));
+  g_ptr_array_add (argv, NULL);
+  assert_true (g_spawn_sync (NULL, (char **) argv->pdata, NULL, G_SPAWN_STDERR_TO_DEV_NULL,
+          NULL, NULL, &out_text, NULL, &status, &error));
+  assert_null (error);
+  g_ptr_array_unref (argv);
+  if (out != NULL)
+    *out = out_text;
+  else
+    g_free (out_text);
+  return WIFEXITED (status) ? WEXITSTATUS (status) : -1;
+}
+
+/* The tool calibrates the rendered frames into a file `pnp camera=` reads; bad arguments
+ * exit 2 and write nothing. */
+static void
+test_tool (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  char *lut_path = g_build_filename (f->dir, "grid.lut", NULL);
+  char *cam_path = g_build_filename (f->dir, "camera.yml", NULL);
+  char *bad_path = g_build_filename (f->dir, "bad.yml", NULL);
+  char *missing = g_build_filename (f->dir, "missing.png", NULL);
+  char *out = NULL;
+  TpCamera cam;
+
+  assert_true (tp_lut_save (f->lut, lut_path, &error));
+  {
+    const char *args[] = { "--lut", lut_path, "--out", cam_path, NULL };
+    assert_int_equal (run_tool (f, args, "centred", &out), 0);
+  }
+  assert_non_null (strstr (out, "RMS reprojection error"));
+  assert_non_null (strstr (out, "centred-14.png"));
+  g_free (out);
+  assert_true (tp_camera_load (cam_path, &cam, &error));
+  assert_near (cam.K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_true (cam.K[2] == CENTRE_X && cam.K[5] == CENTRE_Y);
+  assert_int_equal (cam.n_dist, 5);
+
+  {
+    const char *unknown_model[] = { "--lut", lut_path, "--out", bad_path, "--distortion",
+      "fisheye", NULL };
+    const char *fix_without_fx[] = { "--lut", lut_path, "--out", bad_path, "--fix-focal", NULL };
+    const char *half_distance[] = { "--lut", lut_path, "--out", bad_path, "--distance", "130",
+      NULL };
+    const char *no_image[] = { "--lut", lut_path, "--out", bad_path, NULL };
+    const char *missing_image[] = { "--lut", lut_path, "--out", bad_path, missing, NULL };
+    assert_int_equal (run_tool (f, unknown_model, "centred", NULL), 2);
+    assert_int_equal (run_tool (f, fix_without_fx, "centred", NULL), 2);
+    assert_int_equal (run_tool (f, half_distance, "centred", NULL), 2);
+    assert_int_equal (run_tool (f, no_image, NULL, NULL), 2);
+    assert_int_equal (run_tool (f, missing_image, "centred", NULL), 2);
+  }
+  assert_false (g_file_test (bad_path, G_FILE_TEST_EXISTS));
+  g_free (lut_path);
+  g_free (cam_path);
+  g_free (bad_path);
+  g_free (missing);
+}
+
+/* ---- bad input ---- */
+
+static void
+test_bad_input (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  TpCalib *c;
+  TpCalibOptions o;
+  TpDetection stranger = { .id = 500 };
+  TpCamera cam;
+  TpDistModel m;
+  TpLoss l;
+  char *dir = tp_test_tmpdir (), *png = g_build_filename (dir, "small.png", NULL);
+  guint8 small[64 * 48] = { 0 };
+
+  assert_null (tp_calib_new (NULL, CAM_W, CAM_H, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_null (tp_calib_new (f->lut, CAM_W, 0, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+
+  c = tp_calib_new (f->lut, 0, 0, &error);
+  assert_non_null (c);
+  assert_int_equal (tp_calib_add_view (c, "v", &stranger, 1, &error), -1);
+  assert_error (error, TP_ERROR_INVALID_ARG);   /* size unknown yet */
+  assert_int_equal (tp_calib_add_image (c, f->det, TRUE, "/nonexistent/x.png", &error), -1);
+  assert_error (error, TP_ERROR_IO);
+  tp_calib_free (c);
+
+  c = tp_calib_new (f->lut, CAM_W, CAM_H, &error);
+  assert_int_equal (tp_calib_add_view (c, "stranger", &stranger, 1, &error), -1);
+  assert_error (error, TP_ERROR_NOT_FOUND);
+  assert_true (tp_write_png_gray8 (png, small, 64, 48, 64, &error));
+  assert_int_equal (tp_calib_add_image (c, f->det, FALSE, png, &error), -1);
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_int_equal (tp_calib_n_views (c), 0);
+
+  tp_calib_options_init (&o);
+  assert_false (tp_calib_camera (c, &o, &error));
+  assert_error (error, TP_ERROR_NOT_FOUND);
+  assert_null (tp_calib_get_camera (c));
+  assert_true (isnan (tp_calib_rms_px (c)));
+  assert_false (tp_calib_array (c, &o, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_false (tp_calib_distance (c, &o, (int[]) { 0 }, 1, 100, PIXEL_MM, NULL, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  truth_camera (&cam, CENTRE_X, CENTRE_Y);
+  cam.width = 640;
+  assert_false (tp_calib_set_camera (c, &cam, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+
+  o.fix_focal = TRUE;   /* without fx */
+  assert_false (tp_calib_camera (c, &o, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  tp_calib_options_init (&o);
+  o.loss_scale_px = 0;
+  assert_false (tp_calib_camera (c, &o, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  tp_calib_options_init (&o);
+  o.reject_factor = 0.5;
+  assert_false (tp_calib_camera (c, &o, &error));
+  assert_error (error, TP_ERROR_INVALID_ARG);
+  tp_calib_free (c);
+
+  assert_true (tp_dist_model_from_name ("rational", &m) && m == TP_DIST_RATIONAL);
+  assert_string_equal (tp_dist_model_name (TP_DIST_K1K2), "k1k2");
+  assert_false (tp_dist_model_from_name ("fisheye", &m));
+  assert_false (tp_dist_model_from_name (NULL, &m));
+  assert_true (tp_loss_from_name ("cauchy", &l) && l == TP_LOSS_CAUCHY);
+  assert_false (tp_loss_from_name ("l1", &l));
+  assert_string_equal (tp_loss_name (TP_LOSS_COUNT), "(invalid)");
+
+  tp_test_rmtree (dir);
+  g_free (dir);
+  g_free (png);
+}
+
+int
+main (void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test (test_fixed_principal_point),
+    cmocka_unit_test (test_free_principal_point),
+    cmocka_unit_test (test_outliers),
+    cmocka_unit_test (test_distance),
+    cmocka_unit_test (test_displaced_tag),
+    cmocka_unit_test (test_tool),
+    cmocka_unit_test (test_bad_input),
+  };
+  return cmocka_run_group_tests (tests, setup, teardown);
+}
