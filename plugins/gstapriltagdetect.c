@@ -55,6 +55,7 @@ enum
   PROP_MIN_MARGIN,
   PROP_BORDER_PX,
   PROP_REFINE_CORNERS,
+  PROP_CAMERA,
   PROP_BIT_DEPTH,
   PROP_EFFECTIVE_BIT_DEPTH,
 };
@@ -80,9 +81,12 @@ struct _GstTagposeApriltagDetect
   TpDetectorParams settings;
   gboolean settings_changed;
   guint bit_depth;              /* GRAY16_LE significant bits, 0 = auto */
+  gchar *camera_path;           /* OpenCV calibration file for the edge fit, or NULL */
 
   /* Streaming thread only (created in start(), freed in stop()). */
   TpDetector *detector;
+  TpCamera camera;              /* loaded from @camera_path in start() */
+  gboolean have_camera;         /* @camera is set: settings.camera points to it */
   GArray *detections;           /* TpDetection scratch */
   GArray *tags;                 /* TagposeTag scratch */
   gboolean failing;             /* the previous frame's detection failed (warn once per run) */
@@ -185,6 +189,10 @@ gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
     case PROP_REFINE_CORNERS:
       s->refine_corners = g_value_get_boolean (value);
       break;
+    case PROP_CAMERA:
+      g_free (self->camera_path);
+      self->camera_path = g_value_dup_string (value);
+      break;
     case PROP_BIT_DEPTH:
       /* Read at each frame, not a detector setting. */
       self->bit_depth = g_value_get_uint (value);
@@ -238,6 +246,9 @@ gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
     case PROP_REFINE_CORNERS:
       g_value_set_boolean (value, s->refine_corners);
       break;
+    case PROP_CAMERA:
+      g_value_set_string (value, self->camera_path);
+      break;
     case PROP_BIT_DEPTH:
       g_value_set_uint (value, self->bit_depth);
       break;
@@ -276,11 +287,26 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
   TpDetectorParams settings;
   GError *error = NULL;
 
+  gchar *camera_path;
+
   GST_OBJECT_LOCK (self);
   settings = self->settings;
   self->settings_changed = FALSE;
+  camera_path = g_strdup (self->camera_path);
   GST_OBJECT_UNLOCK (self);
 
+  /* The lens model lets the edge fit work in undistorted pixels, where tag edges are straight. */
+  self->have_camera = camera_path != NULL && *camera_path != '\0';
+  if (self->have_camera && !tp_camera_load (camera_path, &self->camera, &error)) {
+    GST_ELEMENT_ERROR (self, RESOURCE, SETTINGS, ("Cannot load camera: %s", error->message),
+        ("property camera=%s", camera_path));
+    g_error_free (error);
+    g_free (camera_path);
+    self->have_camera = FALSE;
+    return FALSE;
+  }
+  g_free (camera_path);
+  settings.camera = self->have_camera ? &self->camera : NULL;
   clamp_max_hamming (self, &settings);
   self->detector = tp_detector_new (&settings, &error);
   if (self->detector == NULL) {
@@ -481,6 +507,7 @@ apply_settings (GstTagposeApriltagDetect * self)
   self->settings_changed = FALSE;
   GST_OBJECT_UNLOCK (self);
 
+  settings.camera = self->have_camera ? &self->camera : NULL;
   if (changed)
     clamp_max_hamming (self, &settings);
   if (changed && !tp_detector_set_params (self->detector, &settings, &error)) {
@@ -555,6 +582,7 @@ gst_tagpose_apriltag_detect_finalize (GObject * object)
 
   g_array_unref (self->detections);
   g_array_unref (self->tags);
+  g_free (self->camera_path);
   G_OBJECT_CLASS (gst_tagpose_apriltag_detect_parent_class)->finalize (object);
 }
 
@@ -614,14 +642,19 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           defaults.min_margin, flags));
   g_object_class_install_property (gobject_class, PROP_BORDER_PX,
       g_param_spec_double ("border-px", "Border",
-          "Detections with a corner closer than this to the image edge (px) are "
-          "dropped: tags cut by the edge are misfitted", 0.0, G_MAXDOUBLE,
+          "Detections whose corners or white quiet zone come closer than this to the "
+          "image edge (px) are dropped: tags cut by the edge are misfitted", 0.0, G_MAXDOUBLE,
           defaults.border_px, flags));
   g_object_class_install_property (gobject_class, PROP_REFINE_CORNERS,
       g_param_spec_boolean ("refine-corners", "Refine corners",
           "Fit the black square's edges to sub-pixel accuracy after libapriltag "
           "(libapriltag's own corners scatter 0.05-0.2 px)", defaults.refine_corners,
           flags));
+  g_object_class_install_property (gobject_class, PROP_CAMERA,
+      g_param_spec_string ("camera", "Camera",
+          "OpenCV calibration file (YAML, XML, JSON) whose lens distortion the corner "
+          "refinement removes; unset = distortion-free image. Read at start", NULL,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
   g_object_class_install_property (gobject_class, PROP_BIT_DEPTH,
       g_param_spec_uint ("bit-depth", "Bit depth",
           "GRAY16_LE input: significant bits per sample (e.g. 10, 12 or 16 for data in the "

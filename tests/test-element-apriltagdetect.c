@@ -435,6 +435,97 @@ test_detector_error (void **state)
   gst_harness_teardown (h);
 }
 
+/* ---- The camera property: the corner refinement in undistorted pixels ---- */
+
+#define LENS_WIDTH 320
+#define LENS_HEIGHT 240
+
+/* Largest distance, px, of the detected corners from the projected LUT corners, with the
+ * element's camera property set to @camera_path or unset. */
+static double
+lens_corner_error (const TpLut *lut, const TpCamera *cam, const TpPose *pose, const guint8 *plane,
+    const char *camera_path)
+{
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  double want[4][2], worst = 0;
+
+  /* The camera is read at start: set it on a stopped element. */
+  assert_int_equal (gst_element_set_state (h->element, GST_STATE_NULL), GST_STATE_CHANGE_SUCCESS);
+  g_object_set (h->element, "quad-decimate", 1.0f, "camera", camera_path, NULL);
+  assert_int_not_equal (gst_element_set_state (h->element, GST_STATE_PLAYING),
+      GST_STATE_CHANGE_FAILURE);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=320,height=240,framerate=30/1");
+  GstBuffer *out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
+  TagposeDetectionMeta *meta = gst_buffer_get_tagpose_detection_meta (out);
+  assert_non_null (meta);
+  assert_int_equal (meta->n_tags, 1);
+  tp_camera_project (cam, pose, &tp_lut_get (lut, 0)->corners[0][0], 4, &want[0][0]);
+  for (int c = 0; c < 4; c++)
+    worst = MAX (worst, hypot (meta->tags[0].corners[c][0] - want[c][0],
+            meta->tags[0].corners[c][1] - want[c][1]));
+  gst_buffer_unref (out);
+  gst_harness_teardown (h);
+  return worst;
+}
+
+/* Through a strongly distorted lens the tag's edges are curved in the image: with the camera
+ * file the refinement fits them straight in undistorted pixels and lands closer. */
+static void
+test_camera_lens_model (void **state)
+{
+  GError *error = NULL;
+  TpCamera cam;
+  TpPose pose;
+  TpRenderParams rp;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
+  char *dir = tp_test_tmpdir (), *path = g_build_filename (dir, "lens.yml", NULL);
+  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
+
+  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 300, 300, 159.5, 119.5);
+  cam.n_dist = 5;
+  cam.dist[0] = -0.35;   /* k1: barrel, corners of a 100 px tag bend by ~1 px */
+  cam.dist[1] = 0.12;
+  assert_true (tp_camera_save (&cam, path, &error));
+  tp_pose_from_xyz_euler_deg (12, 8, 100, 4, -3, 9, &pose);
+  tp_render_params_init (&rp);
+  assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
+
+  double with_lens = lens_corner_error (lut, &cam, &pose, plane, path);
+  double without = lens_corner_error (lut, &cam, &pose, plane, NULL);
+  print_message ("corner error with the lens model %.4f px, without %.4f px\n", with_lens, without);
+  assert_true (with_lens < 0.02);
+  assert_true (with_lens < 0.5 * without);
+
+  tp_test_rmtree (dir);
+  g_free (path);
+  g_free (dir);
+  g_free (plane);
+  tp_lut_free (lut);
+}
+
+/* A camera file that cannot be read fails the start with an error naming it. */
+static void
+test_camera_bad_file (void **state)
+{
+  GstElement *pipe = gst_parse_launch ("videotestsrc num-buffers=1 ! video/x-raw,format=GRAY8 "
+      "! apriltagdetect camera=/nonexistent/lens.yml ! fakesink", NULL);
+  GstBus *bus = gst_element_get_bus (pipe);
+  GError *error = NULL;
+  gchar *debug = NULL;
+
+  gst_element_set_state (pipe, GST_STATE_PLAYING);
+  GstMessage *msg = gst_bus_timed_pop_filtered (bus, 10 * GST_SECOND, GST_MESSAGE_ERROR);
+  assert_non_null (msg);
+  gst_message_parse_error (msg, &error, &debug);
+  assert_non_null (strstr (error->message, "/nonexistent/lens.yml"));
+  g_clear_error (&error);
+  g_free (debug);
+  gst_message_unref (msg);
+  gst_element_set_state (pipe, GST_STATE_NULL);
+  gst_object_unref (bus);
+  gst_object_unref (pipe);
+}
+
 /* ---- Formats converted to 8 bits: GRAY16_LE, YUY2, UYVY ----
  *
  * A tag rendered by tp_render into 8 bits is expanded into each format; when the element's
@@ -916,6 +1007,8 @@ main (void)
     cmocka_unit_test (test_border),
     cmocka_unit_test (test_property_defaults_and_ranges),
     cmocka_unit_test (test_detector_error),
+    cmocka_unit_test (test_camera_lens_model),
+    cmocka_unit_test (test_camera_bad_file),
     cmocka_unit_test (test_gray16_bit_depths),
     cmocka_unit_test (test_gray16_explicit_mismatch),
     cmocka_unit_test (test_gray16_auto_grows),
