@@ -1,7 +1,7 @@
 /* gstposesink.c — posesink: one pose row per buffer, to a file or stdout.
  *
  * A thin wrapper over tp_pose_row_to_csv() / tp_pose_row_to_json(). Rows go through buffered
- * stdio, flushed at EOS and when the element stops.
+ * stdio, flushed at EOS and when the element stops, and after every row on stdout.
  */
 /**
  * SECTION:element-posesink
@@ -13,10 +13,22 @@
  * Every row is also emitted as the #GstTagposePoseSink::pose signal and, when post-messages is
  * set, posted on the bus as an element message with the same "tagpose/pose" structure.
  *
+ * The frame column: with frame-numbers=auto, the buffer offset of raw video (the frame number a
+ * source such as v4l2src sets), else the count of buffers since start; frame-numbers=timestamp
+ * numbers frames on the camera clock, round((PTS - first PTS) · framerate), for sources that
+ * timestamp from the camera but give no frame number (aravissrc). Where the frame numbers jump
+ * (offsets or timestamps), the frames in between were lost upstream: each gap is posted as a
+ * "tagpose/frames-missing" element message (frame: the first frame after the gap, missing,
+ * total-missing), counted in #GstTagposePoseSink:frames-missing, and summed up in a warning
+ * at EOS.
+ *
  * ## Example launch line
  * |[
  * gst-launch-1.0 ... ! pnp tag-lut=array.lut camera=camera.yml ! madfuse ! \
  *     posesink location=poses.csv
+ * gst-launch-1.0 aravissrc camera-name=CAMERA ! video/x-raw,format=GRAY8,framerate=10/1 ! \
+ *     apriltagdetect ! pnp tag-lut=array.lut camera=camera.yml ! madfuse ! \
+ *     posesink frame-numbers=timestamp
  * ]|
  */
 #ifdef HAVE_CONFIG_H
@@ -42,6 +54,8 @@ enum
   PROP_LOCATION,
   PROP_FORMAT,
   PROP_POST_MESSAGES,
+  PROP_FRAME_NUMBERS,
+  PROP_FRAMES_MISSING,
 };
 
 enum
@@ -52,25 +66,47 @@ enum
 
 #define DEFAULT_FORMAT GST_TAGPOSE_POSE_SINK_FORMAT_CSV
 #define DEFAULT_POST_MESSAGES TRUE
+#define DEFAULT_FRAME_NUMBERS GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_AUTO
 
 static guint signals[N_SIGNALS];
+
+/* The "frame-numbers" property's enum. */
+typedef enum
+{
+  GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_AUTO = 0,
+  GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_COUNT = 1,
+  GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_TIMESTAMP = 2,
+} GstTagposePoseSinkFrameNumbers;
+
+#define GST_TYPE_TAGPOSE_POSE_SINK_FRAME_NUMBERS \
+    (gst_tagpose_pose_sink_frame_numbers_get_type ())
+static GType gst_tagpose_pose_sink_frame_numbers_get_type (void);
 
 struct _GstTagposePoseSink
 {
   GstBaseSink parent;
 
-  /* Protected by the object lock. @location and @format are copied in start() and cannot
-   * change while @running. */
+  /* Protected by the object lock. @location, @format and @frame_numbers are copied in
+   * start() and cannot change while @running. */
   gchar *location;              /* NULL: stdout */
   GstTagposePoseSinkFormat format;
+  GstTagposePoseSinkFrameNumbers frame_numbers;
   gboolean post_messages;
   gboolean running;
+  guint64 frames_missing;       /* since start */
 
   /* Streaming thread (and start/stop) only. */
   FILE *file;                   /* owned, or stdout */
   gchar *file_name;             /* for messages: the location or "stdout" */
   GstTagposePoseSinkFormat active_format;
+  GstTagposePoseSinkFrameNumbers active_frame_numbers;
   guint64 n_rendered;           /* buffers rendered since start */
+  gboolean raw_video;           /* caps are video/x-raw: offsets are frame numbers */
+  gint fps_n, fps_d;            /* caps framerate, 0/1 if none */
+  GstClockTime first_pts;       /* timestamp numbering: PTS of frame number @pts_base */
+  guint64 pts_base;
+  gboolean have_last_frame;
+  guint64 last_frame;           /* frame number of the previous row */
   GString *line;                /* scratch */
 };
 
@@ -94,6 +130,25 @@ gst_tagpose_pose_sink_format_get_type (void)
   if (g_once_init_enter (&type))
     g_once_init_leave (&type,
         g_enum_register_static ("GstTagposePoseSinkFormat", values));
+  return type;
+}
+
+static GType
+gst_tagpose_pose_sink_frame_numbers_get_type (void)
+{
+  static GType type = 0;
+  static const GEnumValue values[] = {
+    {GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_AUTO,
+        "The offset of raw video buffers that carry one, else the buffer count", "auto"},
+    {GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_COUNT, "Buffers since start", "count"},
+    {GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_TIMESTAMP,
+        "Frame periods (caps framerate) since the first buffer's PTS", "timestamp"},
+    {0, NULL, NULL}
+  };
+
+  if (g_once_init_enter (&type))
+    g_once_init_leave (&type,
+        g_enum_register_static ("GstTagposePoseSinkFrameNumbers", values));
   return type;
 }
 
@@ -124,6 +179,12 @@ gst_tagpose_pose_sink_set_property (GObject * object, guint prop_id,
     case PROP_POST_MESSAGES:
       self->post_messages = g_value_get_boolean (value);
       break;
+    case PROP_FRAME_NUMBERS:
+      if (self->running)
+        g_warning ("posesink: frame-numbers can only be changed in the NULL or READY state");
+      else
+        self->frame_numbers = g_value_get_enum (value);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
@@ -147,6 +208,12 @@ gst_tagpose_pose_sink_get_property (GObject * object, guint prop_id,
       break;
     case PROP_POST_MESSAGES:
       g_value_set_boolean (value, self->post_messages);
+      break;
+    case PROP_FRAME_NUMBERS:
+      g_value_set_enum (value, self->frame_numbers);
+      break;
+    case PROP_FRAMES_MISSING:
+      g_value_set_uint64 (value, self->frames_missing);
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
@@ -188,6 +255,8 @@ gst_tagpose_pose_sink_start (GstBaseSink * sink)
   GST_OBJECT_LOCK (self);
   location = g_strdup (self->location);
   self->active_format = self->format;
+  self->active_frame_numbers = self->frame_numbers;
+  self->frames_missing = 0;
   self->running = TRUE;
   GST_OBJECT_UNLOCK (self);
 
@@ -206,6 +275,8 @@ gst_tagpose_pose_sink_start (GstBaseSink * sink)
     }
   }
   self->n_rendered = 0;
+  self->first_pts = GST_CLOCK_TIME_NONE;
+  self->have_last_frame = FALSE;
 
   if (self->active_format == GST_TAGPOSE_POSE_SINK_FORMAT_CSV) {
     g_string_assign (self->line, tp_pose_csv_header ());
@@ -248,13 +319,48 @@ gst_tagpose_pose_sink_stop (GstBaseSink * sink)
 }
 
 static gboolean
+gst_tagpose_pose_sink_set_caps (GstBaseSink * sink, GstCaps * caps)
+{
+  GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
+  GstStructure *s = gst_caps_get_structure (caps, 0);
+
+  self->raw_video = gst_structure_has_name (s, "video/x-raw");
+  if (!gst_structure_get_fraction (s, "framerate", &self->fps_n, &self->fps_d)
+      || self->fps_n <= 0 || self->fps_d <= 0) {
+    self->fps_n = 0;
+    self->fps_d = 1;
+  }
+  return TRUE;
+}
+
+/* The EOS warning when frames went missing upstream. */
+static void
+warn_frames_missing (GstTagposePoseSink * self)
+{
+  guint64 missing;
+
+  GST_OBJECT_LOCK (self);
+  missing = self->frames_missing;
+  GST_OBJECT_UNLOCK (self);
+  if (missing > 0)
+    GST_ELEMENT_WARNING (self, STREAM, FAILED,
+        ("%" G_GUINT64_FORMAT " frames were lost upstream (gaps in the frame numbers) "
+            "among the %" G_GUINT64_FORMAT " frames up to the last row.", missing,
+            missing + self->n_rendered),
+        ("see the tagpose/frames-missing element messages"));
+}
+
+static gboolean
 gst_tagpose_pose_sink_event (GstBaseSink * sink, GstEvent * event)
 {
   GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
 
-  if (GST_EVENT_TYPE (event) == GST_EVENT_EOS && !flush_file (self)) {
-    gst_event_unref (event);
-    return FALSE;
+  if (GST_EVENT_TYPE (event) == GST_EVENT_EOS) {
+    warn_frames_missing (self);
+    if (!flush_file (self)) {
+      gst_event_unref (event);
+      return FALSE;
+    }
   }
   return GST_BASE_SINK_CLASS (gst_tagpose_pose_sink_parent_class)->event (sink,
       event);
@@ -262,12 +368,83 @@ gst_tagpose_pose_sink_event (GstBaseSink * sink, GstEvent * event)
 
 /* ---- Rows ---- */
 
-/* The frame number of a row: the running index of buffers since start. Kept in one place so
- * that a camera's own frame id can take over here. */
-static guint64
-frame_number (GstTagposePoseSink * self, GstBuffer * buffer)
+/* The frame number on the camera clock: frame periods since the first timestamped buffer
+ * (which gets the number it would have had by count). FALSE without a framerate or PTS. */
+static gboolean
+timestamp_frame_number (GstTagposePoseSink * self, GstBuffer * buffer,
+    guint64 * frame)
 {
+  GstClockTime pts = GST_BUFFER_PTS (buffer);
+
+  if (self->fps_n == 0 || !GST_CLOCK_TIME_IS_VALID (pts))
+    return FALSE;
+  if (!GST_CLOCK_TIME_IS_VALID (self->first_pts) || pts < self->first_pts) {
+    /* The first timestamp, or time went back (a new stream): start again after the
+     * previous row. */
+    self->first_pts = pts;
+    self->pts_base = self->have_last_frame ? self->last_frame + 1 : self->n_rendered;
+  }
+  *frame = self->pts_base + gst_util_uint64_scale_round (pts - self->first_pts,
+      self->fps_n, (guint64) self->fps_d * GST_SECOND);
+  return TRUE;
+}
+
+/* The frame number of a row (see the element documentation); @numbered is set when it came
+ * from the buffer (offset or timestamp), so that a jump means lost frames. */
+static guint64
+frame_number (GstTagposePoseSink * self, GstBuffer * buffer, gboolean * numbered)
+{
+  guint64 frame;
+
+  *numbered = TRUE;
+  switch (self->active_frame_numbers) {
+    case GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_AUTO:
+      /* A frame counter (v4l2src: offset = sequence, offset_end = sequence + 1), not the byte
+       * offsets that parsers such as rawvideoparse put there. */
+      if (self->raw_video && GST_BUFFER_OFFSET_IS_VALID (buffer)
+          && GST_BUFFER_OFFSET_END_IS_VALID (buffer)
+          && GST_BUFFER_OFFSET_END (buffer) == GST_BUFFER_OFFSET (buffer) + 1)
+        return GST_BUFFER_OFFSET (buffer);
+      break;
+    case GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_TIMESTAMP:
+      if (timestamp_frame_number (self, buffer, &frame))
+        return frame;
+      GST_WARNING_OBJECT (self, "buffer without PTS or caps without framerate: "
+          "numbering it after the previous row");
+      *numbered = FALSE;
+      return self->have_last_frame ? self->last_frame + 1 : self->n_rendered;
+    case GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_COUNT:
+      break;
+  }
+  *numbered = FALSE;
   return self->n_rendered;
+}
+
+/* Counts and posts the frames missing before @frame, a number taken from the buffer. */
+static void
+check_frame_gap (GstTagposePoseSink * self, guint64 frame)
+{
+  guint64 missing, total;
+
+  if (!self->have_last_frame || frame <= self->last_frame + 1) {
+    if (self->have_last_frame && frame <= self->last_frame)
+      GST_WARNING_OBJECT (self, "frame number %" G_GUINT64_FORMAT " after %"
+          G_GUINT64_FORMAT ": not counted as a gap", frame, self->last_frame);
+    return;
+  }
+  missing = frame - self->last_frame - 1;
+  GST_OBJECT_LOCK (self);
+  self->frames_missing += missing;
+  total = self->frames_missing;
+  GST_OBJECT_UNLOCK (self);
+  GST_WARNING_OBJECT (self, "%" G_GUINT64_FORMAT " frames missing before frame %"
+      G_GUINT64_FORMAT, missing, frame);
+  gst_element_post_message (GST_ELEMENT (self),
+      gst_message_new_element (GST_OBJECT (self),
+          gst_structure_new ("tagpose/frames-missing",
+              "frame", G_TYPE_UINT64, frame,
+              "missing", G_TYPE_UINT64, missing,
+              "total-missing", G_TYPE_UINT64, total, NULL)));
 }
 
 /* Fills the pose fields of @row from @meta (may be NULL): the fused pose once madfuse has
@@ -337,9 +514,14 @@ gst_tagpose_pose_sink_render (GstBaseSink * sink, GstBuffer * buffer)
   GstClockTime pts = GST_BUFFER_PTS (buffer);
   GstStructure *s;
   gboolean post;
+  gboolean numbered;
   TpPoseRow row;
 
-  row.frame = frame_number (self, buffer);
+  row.frame = frame_number (self, buffer, &numbered);
+  if (numbered)
+    check_frame_gap (self, row.frame);
+  self->have_last_frame = TRUE;
+  self->last_frame = row.frame;
   row.pts_ns = GST_CLOCK_TIME_IS_VALID (pts) ? (gint64) pts : -1;
   row_set_pose (&row, gst_buffer_get_tagpose_pose_meta (buffer));
   self->n_rendered++;
@@ -350,6 +532,9 @@ gst_tagpose_pose_sink_render (GstBaseSink * sink, GstBuffer * buffer)
   else
     tp_pose_row_to_json (&row, self->line);
   if (!write_bytes (self, self->line->str, self->line->len))
+    return GST_FLOW_ERROR;
+  /* On stdout someone is watching: each row as it comes. */
+  if (self->file == stdout && !flush_file (self))
     return GST_FLOW_ERROR;
 
   GST_OBJECT_LOCK (self);
@@ -406,6 +591,17 @@ gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
           DEFAULT_POST_MESSAGES,
           G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS |
           GST_PARAM_MUTABLE_PLAYING));
+  g_object_class_install_property (gobject_class, PROP_FRAME_NUMBERS,
+      g_param_spec_enum ("frame-numbers", "Frame numbers",
+          "What the frame column counts: auto (raw video buffer offsets, else buffers), "
+          "count (buffers since start) or timestamp (frame periods of the caps framerate "
+          "since the first PTS: for aravissrc)",
+          GST_TYPE_TAGPOSE_POSE_SINK_FRAME_NUMBERS, DEFAULT_FRAME_NUMBERS,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+  g_object_class_install_property (gobject_class, PROP_FRAMES_MISSING,
+      g_param_spec_uint64 ("frames-missing", "Frames missing",
+          "Frames lost upstream since start: the gaps in the frame numbers", 0,
+          G_MAXUINT64, 0, G_PARAM_READABLE | G_PARAM_STATIC_STRINGS));
 
   /**
    * GstTagposePoseSink::pose:
@@ -430,9 +626,11 @@ gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
   sink_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_start);
   sink_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_stop);
   sink_class->event = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_event);
+  sink_class->set_caps = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_set_caps);
   sink_class->render = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_render);
 
   gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_POSE_SINK_FORMAT, 0);
+  gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_POSE_SINK_FRAME_NUMBERS, 0);
 }
 
 static void
@@ -440,6 +638,8 @@ gst_tagpose_pose_sink_init (GstTagposePoseSink * self)
 {
   self->format = DEFAULT_FORMAT;
   self->post_messages = DEFAULT_POST_MESSAGES;
+  self->frame_numbers = DEFAULT_FRAME_NUMBERS;
+  self->fps_d = 1;
   self->line = g_string_new (NULL);
   /* A data sink: write rows as they come, not against the clock. */
   gst_base_sink_set_sync (GST_BASE_SINK (self), FALSE);

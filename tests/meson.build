@@ -40,6 +40,9 @@ foreach name, uses_gst : unit_tests
     if uses_gst
       deps += [tagpose_meta_dep, gst_check_dep, gst_base_dep, gst_video_dep]
     endif
+    if name == 'test-fakecam'
+      deps += [aravis_dep]   # ArvCamera of aravissrc, for its software trigger
+    endif
     exe = executable(name, [name + '.c', 'tp-test-util.c'],
       include_directories : include_directories('.'),
       dependencies : deps)

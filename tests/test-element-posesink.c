@@ -507,6 +507,236 @@ test_location_fixed_while_running (void **state)
   g_free (dir);
 }
 
+/* A posesink with frame-numbers @numbering on caps @caps, writing to @path, its bus @bus. */
+static GstHarness *
+new_numbering_harness (const char *path, const char *numbering, const char *caps, GstBus *bus)
+{
+  GstElement *sink = gst_element_factory_make ("posesink", NULL);
+  GstHarness *h;
+
+  assert_non_null (sink);
+  g_object_set (sink, "location", path, "post-messages", FALSE, NULL);
+  if (numbering != NULL)
+    gst_util_set_object_arg (G_OBJECT (sink), "frame-numbers", numbering);
+  gst_element_set_bus (sink, bus);
+  h = gst_harness_new_with_element (sink, "sink", NULL);
+  gst_object_unref (sink);
+  gst_harness_set_src_caps_str (h, caps);
+  return h;
+}
+
+/* Pushes a buffer with @pts and @offset (GST_BUFFER_OFFSET_NONE for none), @offset_end set to
+ * @offset + @span: 1 for a frame counter, the frame's size for byte offsets. */
+static void
+push_numbered_span (GstHarness *h, GstClockTime pts, guint64 offset, guint64 span)
+{
+  GstBuffer *buf = make_buffer (NO_META, pts);
+  GST_BUFFER_OFFSET (buf) = offset;
+  if (offset != GST_BUFFER_OFFSET_NONE)
+    GST_BUFFER_OFFSET_END (buf) = offset + span;
+  assert_int_equal (gst_harness_push (h, buf), GST_FLOW_OK);
+}
+
+static void
+push_numbered (GstHarness *h, GstClockTime pts, guint64 offset)
+{
+  push_numbered_span (h, pts, offset, 1);
+}
+
+/* The frame column of the rows in @path. */
+static GArray *
+frame_column (const char *path)
+{
+  GError *error = NULL;
+  GArray *rows = tp_pose_csv_load (path, &error);
+  GArray *frames = g_array_new (FALSE, FALSE, sizeof (guint64));
+
+  assert_null (error);
+  for (guint i = 0; i < rows->len; i++)
+    g_array_append_val (frames, g_array_index (rows, TpPoseRow, i).frame);
+  g_array_unref (rows);
+  return frames;
+}
+
+static void
+assert_frames (const char *path, const guint64 *expected, guint n)
+{
+  GArray *frames = frame_column (path);
+  assert_int_equal (frames->len, n);
+  for (guint i = 0; i < n; i++)
+    if (g_array_index (frames, guint64, i) != expected[i])
+      fail_msg ("row %u: frame %" G_GUINT64_FORMAT ", expected %" G_GUINT64_FORMAT, i,
+          g_array_index (frames, guint64, i), expected[i]);
+  g_array_unref (frames);
+}
+
+/* Pops the next "tagpose/frames-missing" message and checks its fields. */
+static void
+assert_gap_message (GstBus *bus, guint64 frame, guint64 missing, guint64 total)
+{
+  GstMessage *msg = gst_bus_pop_filtered (bus, GST_MESSAGE_ELEMENT);
+  const GstStructure *s;
+  guint64 f = 0, m = 0, t = 0;
+
+  assert_non_null (msg);
+  s = gst_message_get_structure (msg);
+  assert_string_equal (gst_structure_get_name (s), "tagpose/frames-missing");
+  assert_true (gst_structure_get (s, "frame", G_TYPE_UINT64, &f, "missing", G_TYPE_UINT64, &m,
+          "total-missing", G_TYPE_UINT64, &t, NULL));
+  assert_int_equal (f, frame);
+  assert_int_equal (m, missing);
+  assert_int_equal (t, total);
+  gst_message_unref (msg);
+}
+
+static guint64
+get_frames_missing (GstHarness *h)
+{
+  guint64 missing = 0;
+  g_object_get (h->element, "frames-missing", &missing, NULL);
+  return missing;
+}
+
+/* frame-numbers=timestamp: frame periods of the caps framerate since the first PTS (whatever
+ * it is), rounded; a jump is counted and posted as missing frames, and summed up in a warning
+ * at EOS. */
+static void
+test_timestamp_numbers (void **state)
+{
+  char *dir = tp_test_tmpdir ();
+  char *path = g_build_filename (dir, "p.csv", NULL);
+  GstBus *bus = gst_bus_new ();
+  GstHarness *h = new_numbering_harness (path, "timestamp",
+      "video/x-raw,format=GRAY8,width=8,height=8,framerate=5/1", bus);
+  const GstClockTime t0 = 1234567890;
+  /* 5 fps: 200 ms a frame; 30 ms of jitter; frames 3 and 4, then 6 to 8 lost. */
+  const GstClockTime pts[] = { 0, 200, 430, 1000, 1800, 2000 };
+  const guint64 expected[] = { 0, 1, 2, 5, 9, 10 };
+  GstMessage *msg;
+  GError *error = NULL;
+
+  for (guint i = 0; i < G_N_ELEMENTS (pts); i++)
+    push_numbered (h, t0 + pts[i] * GST_MSECOND, GST_BUFFER_OFFSET_NONE);
+  assert_gap_message (bus, 5, 2, 2);
+  assert_gap_message (bus, 9, 3, 5);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_ELEMENT));
+  assert_int_equal (get_frames_missing (h), 5);
+
+  assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+  msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING);
+  assert_non_null (msg);
+  gst_message_parse_warning (msg, &error, NULL);
+  assert_non_null (strstr (error->message, "5 frames were lost upstream"));
+  g_clear_error (&error);
+  gst_message_unref (msg);
+  assert_frames (path, expected, G_N_ELEMENTS (expected));
+
+  /* A restart counts from 0 again (the flush clears the harness's EOS). */
+  assert_true (gst_harness_push_event (h, gst_event_new_flush_start ()));
+  assert_true (gst_harness_push_event (h, gst_event_new_flush_stop (TRUE)));
+  assert_int_equal (gst_element_set_state (h->element, GST_STATE_NULL), GST_STATE_CHANGE_SUCCESS);
+  assert_int_equal (get_frames_missing (h), 5);
+  gst_harness_play (h);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=8,height=8,framerate=5/1");
+  assert_int_equal (get_frames_missing (h), 0);
+  push_numbered (h, 7 * GST_SECOND, GST_BUFFER_OFFSET_NONE);
+  push_numbered (h, 7 * GST_SECOND + 200 * GST_MSECOND, GST_BUFFER_OFFSET_NONE);
+  assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING));
+  {
+    const guint64 again[] = { 0, 1 };
+    assert_frames (path, again, 2);
+  }
+
+  gst_element_set_bus (h->element, NULL);
+  gst_harness_teardown (h);
+  gst_object_unref (bus);
+  g_free (path);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
+/* Timestamps that go back start a new count after the previous row, without a gap; buffers
+ * without PTS, or caps without framerate, are numbered by count. */
+static void
+test_timestamp_fallbacks (void **state)
+{
+  char *dir = tp_test_tmpdir ();
+  char *path = g_build_filename (dir, "p.csv", NULL);
+  GstBus *bus = gst_bus_new ();
+  GstHarness *h = new_numbering_harness (path, "timestamp",
+      "video/x-raw,format=GRAY8,width=8,height=8,framerate=10/1", bus);
+  const guint64 back[] = { 0, 1, 2, 3, 4 };
+  const guint64 no_rate[] = { 0, 1, 2 };
+
+  push_numbered (h, 5 * GST_SECOND, GST_BUFFER_OFFSET_NONE);
+  push_numbered (h, 5 * GST_SECOND + 100 * GST_MSECOND, GST_BUFFER_OFFSET_NONE);
+  push_numbered (h, 1 * GST_SECOND, GST_BUFFER_OFFSET_NONE);   /* back in time */
+  push_numbered (h, 1 * GST_SECOND + 100 * GST_MSECOND, GST_BUFFER_OFFSET_NONE);
+  push_numbered (h, GST_CLOCK_TIME_NONE, GST_BUFFER_OFFSET_NONE);
+  assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+  assert_int_equal (get_frames_missing (h), 0);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_ELEMENT));
+  assert_frames (path, back, G_N_ELEMENTS (back));
+  gst_element_set_bus (h->element, NULL);
+  gst_harness_teardown (h);
+
+  h = new_numbering_harness (path, "timestamp", "video/x-raw,format=GRAY8,width=8,height=8",
+      bus);
+  for (int i = 0; i < 3; i++)
+    push_numbered (h, i * 10 * GST_SECOND, GST_BUFFER_OFFSET_NONE);
+  gst_element_set_bus (h->element, NULL);
+  gst_harness_teardown (h);
+  assert_frames (path, no_rate, G_N_ELEMENTS (no_rate));
+
+  gst_object_unref (bus);
+  g_free (path);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
+/* frame-numbers=auto: raw video buffer offsets (a camera's frame number, as v4l2src sets it),
+ * gaps counted; byte offsets (rawvideoparse), other caps, or count, number by count. */
+static void
+test_offset_numbers (void **state)
+{
+  char *dir = tp_test_tmpdir ();
+  char *path = g_build_filename (dir, "p.csv", NULL);
+  GstBus *bus = gst_bus_new ();
+  const char *video = "video/x-raw,format=GRAY8,width=8,height=8,framerate=30/1";
+  const guint64 offsets[] = { 41, 42, 44, 45 };
+  const guint64 counted[] = { 0, 1, 2, 3 };
+  const struct {
+    const char *numbering, *caps;
+    const guint64 *expected;
+    guint64 missing;
+    guint64 span;            /* offset_end - offset: 1 frame, or 64 bytes */
+  } cases[] = {
+    { NULL, video, offsets, 1, 1 },
+    { "auto", video, counted, 0, 64 },
+    { "auto", "application/x-tagpose-test", counted, 0, 1 },
+    { "count", video, counted, 0, 1 },
+  };
+
+  for (guint c = 0; c < G_N_ELEMENTS (cases); c++) {
+    GstHarness *h = new_numbering_harness (path, cases[c].numbering, cases[c].caps, bus);
+    for (guint i = 0; i < G_N_ELEMENTS (offsets); i++)
+      push_numbered_span (h, i * GST_MSECOND, offsets[i] * cases[c].span, cases[c].span);
+    assert_int_equal (get_frames_missing (h), cases[c].missing);
+    if (cases[c].missing > 0)
+      assert_gap_message (bus, 44, 1, 1);
+    assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_ELEMENT));
+    gst_element_set_bus (h->element, NULL);
+    gst_harness_teardown (h);
+    assert_frames (path, cases[c].expected, G_N_ELEMENTS (offsets));
+  }
+
+  gst_object_unref (bus);
+  g_free (path);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
 int
 main (void)
 {
@@ -517,6 +747,9 @@ main (void)
     cmocka_unit_test (test_flush_on_stop_and_restart),
     cmocka_unit_test (test_stdout),
     cmocka_unit_test (test_signal_and_message),
+    cmocka_unit_test (test_timestamp_numbers),
+    cmocka_unit_test (test_timestamp_fallbacks),
+    cmocka_unit_test (test_offset_numbers),
     cmocka_unit_test (test_bad_location),
     cmocka_unit_test (test_write_error),
     cmocka_unit_test (test_location_fixed_while_running),

@@ -3,10 +3,11 @@
  *   tagpose-render [OPTIONS] --out-dir DIR
  *
  * Writes DIR/frame-00000.png, ... and DIR/truth.csv (posesink's CSV format) with the pose of the
- * array in the camera for each frame. Poses: one (--pose), a list (--poses FILE), a staircase
- * along one axis (--staircase) or random ones (--random), the last two about --pose. Options
- * take millimetres and degrees; truth.csv is in the LUT's unit. Exits 2 on bad options or
- * input, 1 when rendering or writing fails. See docs/TOOLS.md.
+ * array in the camera for each frame. Poses (lib/tagpose/tp-trajectory.h): one (--pose), a list
+ * (--poses FILE), a staircase (--staircase) or a sine (--sine) along one axis, or random ones
+ * (--random), the last three about --pose. Options take millimetres and degrees; truth.csv is
+ * in the LUT's unit. Exits 2 on bad options or input, 1 when rendering or writing fails. See
+ * docs/TOOLS.md.
  */
 #include <errno.h>
 #include <math.h>
@@ -16,13 +17,14 @@
 
 #include <glib/gstdio.h>
 #include <tagpose/tagpose.h>
+#include <tagpose/tp-trajectory.h>
 
 /* The home pose: the array centred 13742.116 · 13.03 / 2448 mm in front of the h811 camera,
  * where its 2448 px span 13.03 mm of the array. */
 #define HOME_Z_MM (13742.116 * 13.03 / 2448.0)
 
 static char *opt_lut = NULL, *opt_camera = NULL, *opt_out_dir = NULL;
-static char *opt_pose = NULL, *opt_poses = NULL, *opt_staircase = NULL;
+static char *opt_pose = NULL, *opt_poses = NULL, *opt_staircase = NULL, *opt_sine = NULL;
 static int opt_random = 0;
 static gint64 opt_seed = 0;
 static double opt_random_xy = 5.0, opt_random_z = 2.0, opt_random_rxy = 5.0,
@@ -43,12 +45,15 @@ static GOptionEntry entries[] = {
     "Output directory for frame-NNNNN.png and truth.csv (required)", "DIR" },
   { "pose", 'p', 0, G_OPTION_ARG_STRING, &opt_pose,
     "Pose of the array in the camera, mm and degrees (R = Rz*Ry*Rx); the base of "
-    "--staircase and --random (default 0,0,73.145,0,0,0)", "X,Y,Z,RX,RY,RZ" },
+    "--staircase, --sine and --random (default 0,0,73.145,0,0,0)", "X,Y,Z,RX,RY,RZ" },
   { "poses", 0, 0, G_OPTION_ARG_FILENAME, &opt_poses,
     "Render the poses of a posesink CSV file (LUT units), one frame each", "FILE" },
   { "staircase", 0, 0, G_OPTION_ARG_STRING, &opt_staircase,
     "STEPS steps of STEP (mm or degrees) along AXIS (x y z rx ry rz) and back, IMAGES frames "
     "at each of the 2*STEPS+1 positions", "AXIS,STEP,STEPS,IMAGES" },
+  { "sine", 0, 0, G_OPTION_ARG_STRING, &opt_sine,
+    "One period of PERIOD frames of a sine of AMPLITUDE (mm or degrees) along AXIS",
+    "AXIS,AMPLITUDE,PERIOD" },
   { "random", 'n', 0, G_OPTION_ARG_INT, &opt_random,
     "Render N poses drawn uniformly within the --random-* ranges about --pose", "N" },
   { "random-xy", 0, 0, G_OPTION_ARG_DOUBLE, &opt_random_xy,
@@ -81,8 +86,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-static const char *const axis_names[6] = { "x", "y", "z", "rx", "ry", "rz" };
-
 /* Fails with an error naming @option. */
 static gboolean
 bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
@@ -100,22 +103,6 @@ bad_option (GError **error, const char *option, const char *format, ...)
   return FALSE;
 }
 
-/* Splits @text at commas into exactly @n doubles. */
-static gboolean
-parse_doubles (const char *text, int n, double *out)
-{
-  char **parts = g_strsplit (text, ",", -1);
-  gboolean ok = g_strv_length (parts) == (guint) n;
-  for (int i = 0; ok && i < n; i++) {
-    char *end;
-    char *s = g_strstrip (parts[i]);
-    out[i] = g_ascii_strtod (s, &end);
-    ok = *s != '\0' && *end == '\0' && isfinite (out[i]);
-  }
-  g_strfreev (parts);
-  return ok;
-}
-
 /* A default data file: $TAGPOSE_DATA_DIR/@name, else data/@name. */
 static char *
 default_data_file (const char *name)
@@ -124,69 +111,16 @@ default_data_file (const char *name)
   return g_build_filename (dir != NULL && *dir != '\0' ? dir : "data", name, NULL);
 }
 
-/* x, y, z (LUT unit) and angles (degrees) to a pose. */
-static void
-pose_from_params (const double p[6], TpPose *out)
-{
-  tp_pose_from_xyz_euler_deg (p[0], p[1], p[2], p[3], p[4], p[5], out);
-}
-
-/* --pose and --staircase, parsed by check_options (mm and degrees). */
-static double base_mm[6] = { 0.0, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0 };
-static int stair_axis = -1;
-static double stair_step;
-static gint64 stair_steps, stair_images;
-
-static gboolean
-parse_pose_option (GError **error)
-{
-  if (opt_pose != NULL && !parse_doubles (opt_pose, 6, base_mm))
-    return bad_option (error, "--pose", "expected X,Y,Z,RX,RY,RZ (mm, degrees), got '%s'",
-        opt_pose);
-  return TRUE;
-}
-
-static gboolean
-parse_staircase_option (GError **error)
-{
-  char **parts;
-  char *end = NULL;
-  gboolean ok;
-
-  if (opt_staircase == NULL)
-    return TRUE;
-  parts = g_strsplit (opt_staircase, ",", -1);
-  ok = g_strv_length (parts) == 4;
-  for (int i = 0; ok && i < 6; i++)
-    if (g_ascii_strcasecmp (g_strstrip (parts[0]), axis_names[i]) == 0)
-      stair_axis = i;
-  if (ok) {
-    stair_step = g_ascii_strtod (g_strstrip (parts[1]), &end);
-    ok = *parts[1] != '\0' && *end == '\0' && isfinite (stair_step)
-        && g_ascii_string_to_signed (g_strstrip (parts[2]), 10, 0, 100000, &stair_steps, NULL)
-        && g_ascii_string_to_signed (g_strstrip (parts[3]), 10, 1, 100000, &stair_images,
-            NULL);
-  }
-  g_strfreev (parts);
-  if (!ok)
-    return bad_option (error, "--staircase",
-        "expected AXIS,STEP,STEPS,IMAGES with STEPS >= 0 and IMAGES >= 1, got '%s'",
-        opt_staircase);
-  if (stair_axis < 0)
-    return bad_option (error, "--staircase", "unknown axis in '%s' (x y z rx ry rz)",
-        opt_staircase);
-  return TRUE;
-}
-
 static gboolean
 check_options (GError **error)
 {
-  int n_modes = (opt_poses != NULL) + (opt_staircase != NULL) + (opt_random != 0);
+  int n_modes = (opt_poses != NULL) + (opt_staircase != NULL) + (opt_sine != NULL)
+      + (opt_random != 0);
 
   if (opt_out_dir == NULL)
     return bad_option (error, "--out-dir", "is required");
   if (n_modes > 1)
-    return bad_option (error, "--poses/--staircase/--random", "choose one of them");
+    return bad_option (error, "--poses/--staircase/--sine/--random", "choose one of them");
   if (opt_poses != NULL && opt_pose != NULL)
     return bad_option (error, "--pose", "cannot be combined with --poses");
   if (opt_random < 0)
@@ -204,117 +138,47 @@ check_options (GError **error)
     return bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (!(opt_fps > 0.0 && isfinite (opt_fps)))
     return bad_option (error, "--fps", "must be > 0 (got %g)", opt_fps);
-  return parse_pose_option (error) && parse_staircase_option (error);
-}
-
-/* Appends the staircase of --staircase about @base (LUT unit, degrees) to @poses. */
-static void
-staircase_poses (const TpLut *lut, const double base[6], GArray *poses)
-{
-  double step = stair_axis < 3 ? stair_step / lut->unit_in_mm : stair_step;
-
-  /* 0, 1, ..., STEPS, STEPS - 1, ..., 0 steps from the base. */
-  for (gint64 k = 0; k <= 2 * stair_steps; k++) {
-    double p[6];
-    TpPose pose;
-    memcpy (p, base, sizeof (p));
-    p[stair_axis] += (k <= stair_steps ? k : 2 * stair_steps - k) * step;
-    pose_from_params (p, &pose);
-    for (gint64 i = 0; i < stair_images; i++)
-      g_array_append_val (poses, pose);
-  }
-}
-
-/* Appends --random poses about @base to @poses. */
-static void
-random_poses (const TpLut *lut, const double base[6], GArray *poses)
-{
-  guint32 seed[2] = { (guint32) opt_seed, (guint32) ((guint64) opt_seed >> 32) };
-  GRand *rng = g_rand_new_with_seed_array (seed, 2);
-  const double range[6] = {
-    opt_random_xy / lut->unit_in_mm, opt_random_xy / lut->unit_in_mm,
-    opt_random_z / lut->unit_in_mm, opt_random_rxy, opt_random_rxy, opt_random_rz,
-  };
-
-  for (int n = 0; n < opt_random; n++) {
-    double p[6];
-    TpPose pose;
-    for (int i = 0; i < 6; i++)
-      p[i] = base[i] + range[i] * g_rand_double_range (rng, -1.0, 1.0);
-    pose_from_params (p, &pose);
-    g_array_append_val (poses, pose);
-  }
-  g_rand_free (rng);
-}
-
-/* Appends the poses of a posesink CSV to @poses; rows without a pose are skipped. */
-static gboolean
-file_poses (GArray *poses, GError **error)
-{
-  GArray *rows = tp_pose_csv_load (opt_poses, error);
-  guint skipped = 0;
-  if (rows == NULL) {
-    g_prefix_error (error, "--poses: ");
-    return FALSE;
-  }
-  for (guint i = 0; i < rows->len; i++) {
-    const TpPoseRow *row = &g_array_index (rows, TpPoseRow, i);
-    if (row->valid)
-      g_array_append_val (poses, row->pose);
-    else
-      skipped++;
-  }
-  g_array_unref (rows);
-  if (skipped > 0 && !opt_quiet)
-    g_printerr ("tagpose-render: %s: skipped %u rows without a pose\n", opt_poses, skipped);
-  if (poses->len == 0)
-    return bad_option (error, "--poses", "%s has no poses", opt_poses);
   return TRUE;
 }
 
-/* The poses to render, in the LUT unit. */
-static GArray *
-collect_poses (const TpLut *lut, GError **error)
+/* The trajectory of the options, in the LUT unit; errors name the option. */
+static TpTrajectory *
+make_trajectory (const TpLut *lut, GError **error)
 {
-  GArray *poses = g_array_new (FALSE, FALSE, sizeof (TpPose));
-  double base[6];
-  gboolean ok = TRUE;
+  double base[TP_N_AXES] = { 0.0, 0.0, HOME_Z_MM / lut->unit_in_mm, 0.0, 0.0, 0.0 };
+  TpTrajectory *t = NULL;
+  const char *option = "--pose";
+  guint skipped = 0;
 
-  for (int i = 0; i < 6; i++)
-    base[i] = i < 3 ? base_mm[i] / lut->unit_in_mm : base_mm[i];
-  if (opt_poses != NULL) {
-    ok = file_poses (poses, error);
-  } else if (opt_staircase != NULL) {
-    staircase_poses (lut, base, poses);
-  } else if (opt_random > 0) {
-    random_poses (lut, base, poses);
-  } else {
-    TpPose pose;
-    pose_from_params (base, &pose);
-    g_array_append_val (poses, pose);
-  }
-  if (!ok) {
-    g_array_unref (poses);
+  if (opt_pose != NULL && !tp_pose_params_parse (opt_pose, lut->unit_in_mm, base, error)) {
+    g_prefix_error (error, "--pose: ");
     return NULL;
   }
-  return poses;
-}
-
-/* Tags whose four corners project into the image area [-0.5, w - 0.5] × [-0.5, h - 0.5]. */
-static int
-count_visible_tags (const TpLut *lut, const TpCamera *cam, const TpPose *pose)
-{
-  int n = 0;
-  for (guint i = 0; i < tp_lut_size (lut); i++) {
-    double uv[8];
-    gboolean inside = TRUE;
-    tp_camera_project (cam, pose, &tp_lut_get (lut, i)->corners[0][0], 4, uv);
-    for (int c = 0; c < 4; c++)
-      inside &= uv[2 * c] >= -0.5 && uv[2 * c] <= cam->width - 0.5
-          && uv[2 * c + 1] >= -0.5 && uv[2 * c + 1] <= cam->height - 0.5;
-    n += inside;
+  if (opt_poses != NULL) {
+    option = "--poses";
+    t = tp_trajectory_load (opt_poses, &skipped, error);
+    if (t != NULL && skipped > 0 && !opt_quiet)
+      g_printerr ("tagpose-render: %s: skipped %u rows without a pose\n", opt_poses, skipped);
+  } else if (opt_staircase != NULL) {
+    option = "--staircase";
+    t = tp_trajectory_parse_staircase (opt_staircase, base, lut->unit_in_mm, error);
+  } else if (opt_sine != NULL) {
+    option = "--sine";
+    t = tp_trajectory_parse_sine (opt_sine, base, lut->unit_in_mm, error);
+  } else if (opt_random > 0) {
+    const double mm = lut->unit_in_mm;
+    const double range[TP_N_AXES] = {
+      opt_random_xy / mm, opt_random_xy / mm, opt_random_z / mm,
+      opt_random_rxy, opt_random_rxy, opt_random_rz,
+    };
+    option = "--random";
+    t = tp_trajectory_new_random (base, range, (guint) opt_random, opt_seed, error);
+  } else {
+    t = tp_trajectory_new_static (base, error);
   }
-  return n;
+  if (t == NULL)
+    g_prefix_error (error, "%s: ", option);
+  return t;
 }
 
 static void
@@ -346,35 +210,30 @@ render_params (TpRenderParams *p)
 
 /* Renders every pose into opt_out_dir and writes truth.csv. */
 static gboolean
-render_all (const TpLut *lut, const TpCamera *cam, GArray *poses, GError **error)
+render_all (const TpLut *lut, const TpCamera *cam, const TpTrajectory *trajectory,
+    GError **error)
 {
   TpRenderParams params;
   GString *csv = g_string_new (tp_pose_csv_header ());
   guint8 *img = g_malloc ((gsize) cam->width * cam->height);
   char *truth_path = g_build_filename (opt_out_dir, "truth.csv", NULL);
+  guint n_frames = (guint) tp_trajectory_get_length (trajectory);
   gint64 start = g_get_monotonic_time ();
   gboolean ok = TRUE;
 
   g_string_append_c (csv, '\n');
   render_params (&params);
-  for (guint i = 0; ok && i < poses->len; i++) {
-    const TpPose *pose = &g_array_index (poses, TpPose, i);
+  for (guint i = 0; ok && i < n_frames; i++) {
     char name[32];
     char *path;
-    TpPoseRow row = {
-      .frame = i,
-      .pts_ns = (gint64) llround (i * 1e9 / opt_fps),
-      .tags_used = count_visible_tags (lut, cam, pose),
-      .tags_rejected = 0,
-      .valid = TRUE,
-      .pose = *pose,
-      .rms_px = 0.0,
-    };
+    TpPoseRow row;
 
+    tp_trajectory_truth_row (trajectory, i, (gint64) llround (i * 1e9 / opt_fps), lut, cam,
+        &row);
     params.seed = (guint64) opt_seed + i;
     g_snprintf (name, sizeof (name), "frame-%05u.png", i);
     path = g_build_filename (opt_out_dir, name, NULL);
-    ok = tp_render (lut, cam, pose, &params, img, cam->width, error)
+    ok = tp_render (lut, cam, &row.pose, &params, img, cam->width, error)
         && tp_write_png_gray8 (path, img, cam->width, cam->height, cam->width, error);
     g_free (path);
     tp_pose_row_to_csv (&row, csv);
@@ -382,8 +241,8 @@ render_all (const TpLut *lut, const TpCamera *cam, GArray *poses, GError **error
   ok = ok && g_file_set_contents (truth_path, csv->str, csv->len, error);
   if (ok && !opt_quiet)
     g_print ("tagpose-render: wrote %u frames of %dx%d px and truth.csv to %s (%.3f s per "
-        "frame)\n", poses->len, cam->width, cam->height, opt_out_dir,
-        (g_get_monotonic_time () - start) / 1e6 / poses->len);
+        "frame)\n", n_frames, cam->width, cam->height, opt_out_dir,
+        (g_get_monotonic_time () - start) / 1e6 / n_frames);
 
   g_free (truth_path);
   g_free (img);
@@ -398,7 +257,7 @@ main (int argc, char **argv)
   GOptionContext *ctx = g_option_context_new ("--out-dir DIR");
   TpLut *lut = NULL;
   TpCamera cam;
-  GArray *poses = NULL;
+  TpTrajectory *trajectory = NULL;
   int status = 2;
 
   g_option_context_set_summary (ctx,
@@ -426,8 +285,8 @@ main (int argc, char **argv)
     g_printerr ("tagpose-render: --camera: %s\n", error->message);
     goto out;
   }
-  poses = collect_poses (lut, &error);
-  if (poses == NULL) {
+  trajectory = make_trajectory (lut, &error);
+  if (trajectory == NULL) {
     g_printerr ("tagpose-render: %s\n", error->message);
     goto out;
   }
@@ -436,14 +295,13 @@ main (int argc, char **argv)
         g_strerror (errno));
     goto out;
   }
-  status = render_all (lut, &cam, poses, &error) ? 0 : 1;
+  status = render_all (lut, &cam, trajectory, &error) ? 0 : 1;
   if (status != 0)
     g_printerr ("tagpose-render: %s\n", error->message);
 
 out:
   g_clear_error (&error);
-  if (poses != NULL)
-    g_array_unref (poses);
+  tp_trajectory_free (trajectory);
   if (lut != NULL)
     tp_lut_free (lut);
   g_option_context_free (ctx);
@@ -453,5 +311,6 @@ out:
   g_free (opt_pose);
   g_free (opt_poses);
   g_free (opt_staircase);
+  g_free (opt_sine);
   return status;
 }
