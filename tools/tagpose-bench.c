@@ -4,7 +4,8 @@
  * camera and H-811 array), then for each quad-decimate × nthreads pair times
  *   - bare libapriltag detection (apriltag_detector_detect on the frames in memory), and
  *   - the GStreamer pipeline appsrc ! apriltagdetect ! pnp ! madfuse ! posesink on the same frames
- *     (buffers wrap the frames: no decode, no copy), from PLAYING to EOS.
+ *     (buffers wrap the frames: no decode, no copy), in steady state: from the first buffer's
+ *     arrival at the sink to the last's.
  * Run it through `meson devenv` (or `meson test --benchmark`) so the uninstalled plugin is found.
  */
 #include <math.h>
@@ -23,7 +24,7 @@ static char *solver = NULL, *mode = NULL;
 static int seed = 1;
 
 static GOptionEntry entries[] = {
-  { "frames", 'n', 0, G_OPTION_ARG_INT, &n_frames, "Frames per measurement (default 10)", "N" },
+  { "frames", 'n', 0, G_OPTION_ARG_INT, &n_frames, "Frames per measurement, >= 2 (default 10)", "N" },
   { "lut", 0, 0, G_OPTION_ARG_FILENAME, &lut_path, "Tag LUT (default data/h811.lut)", "FILE" },
   { "camera", 0, 0, G_OPTION_ARG_FILENAME, &camera_path, "Camera file (default data/h811-camera.yml)", "FILE" },
   { "qd", 0, 0, G_OPTION_ARG_STRING, &qd_list, "Quad-decimate values (default 1,2,4)", "LIST" },
@@ -89,7 +90,24 @@ bench_apriltag (guint8 **frames, const TpCamera *cam, double qd, int nt, double 
   return n_frames / dt;
 }
 
-/* The GStreamer pipeline from PLAYING to EOS. Returns fps, or -1 on error. */
+/* Arrival times of the buffers at the sink: the rate is measured from the first to the last, so
+ * the elements' start-up (libapriltag builds its decode table then) is not counted. */
+typedef struct {
+  double first, last;
+  int n;
+} Arrivals;
+
+static GstPadProbeReturn
+arrival_probe (GstPad *pad, GstPadProbeInfo *info, gpointer user_data)
+{
+  Arrivals *a = user_data;
+  a->last = now_s ();
+  if (a->n++ == 0)
+    a->first = a->last;
+  return GST_PAD_PROBE_OK;
+}
+
+/* The GStreamer pipeline in steady state. Returns fps, or -1 on error. */
 static double
 bench_pipeline (guint8 **frames, const TpCamera *cam, double qd, int nt, const char *lut,
     const char *camfile)
@@ -116,17 +134,22 @@ bench_pipeline (guint8 **frames, const TpCamera *cam, double qd, int nt, const c
     g_signal_emit_by_name (src, "push-buffer", buf, &ret);
     gst_buffer_unref (buf);
   }
-  g_signal_emit_by_name (src, "end-of-stream", NULL);
+  GstFlowReturn eos_ret;
+  g_signal_emit_by_name (src, "end-of-stream", &eos_ret);
   gst_object_unref (src);
 
-  /* appsrc queues the buffers; timing starts when data begins to flow. */
-  double t0 = now_s ();
+  Arrivals arrivals = { 0 };
+  GstElement *sink = gst_bin_get_by_name (GST_BIN (pipe), "sink");
+  GstPad *pad = gst_element_get_static_pad (sink, "sink");
+  gst_pad_add_probe (pad, GST_PAD_PROBE_TYPE_BUFFER, arrival_probe, &arrivals, NULL);
+  gst_object_unref (pad);
+  gst_object_unref (sink);
+
   gst_element_set_state (pipe, GST_STATE_PLAYING);
   GstBus *bus = gst_element_get_bus (pipe);
   GstMessage *msg = gst_bus_timed_pop_filtered (bus, GST_CLOCK_TIME_NONE,
       GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
-  double dt = now_s () - t0;
-  double fps = n_frames / dt;
+  double fps = arrivals.n > 1 ? (arrivals.n - 1) / (arrivals.last - arrivals.first) : -1;
   if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR) {
     gst_message_parse_error (msg, &error, NULL);
     g_printerr ("tagpose-bench: pipeline error: %s\n", error->message);
@@ -154,8 +177,8 @@ main (int argc, char **argv)
     return 2;
   }
   g_option_context_free (ctx);
-  if (n_frames < 1) {
-    g_printerr ("tagpose-bench: --frames must be >= 1\n");
+  if (n_frames < 2) {
+    g_printerr ("tagpose-bench: --frames must be >= 2\n");
     return 2;
   }
   if (lut_path == NULL)
