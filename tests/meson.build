@@ -29,7 +29,7 @@ unit_tests = {
   'test-design' : false,
   'test-arraydoc' : false,
   'test-calib' : false,
-  'test-steps' : false,
+  'test-steps' : true,
   'test-plot' : false,
   'test-fakecam' : true,
 }
