@@ -13,7 +13,7 @@ tool_names = {
 tools = {}
 foreach t, extra : tool_names
   if fs.exists(t + '.c')
-    tools += { t : executable(t, t + '.c',
+    tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
       dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
       install : true) }
   endif

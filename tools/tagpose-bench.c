@@ -17,6 +17,8 @@
 #include <gst/gst.h>
 #include <tagpose/tagpose.h>
 
+#include "tagpose-tool.h"
+
 static int n_frames = 10;
 static char *lut_path = NULL, *camera_path = NULL;
 static char *qd_list = NULL, *nt_list = NULL;
@@ -34,13 +36,6 @@ static GOptionEntry entries[] = {
   { "seed", 0, 0, G_OPTION_ARG_INT, &seed, "Pose and noise seed (default 1)", "N" },
   { NULL }
 };
-
-static char *
-data_file (const char *name)
-{
-  const char *dir = g_getenv ("TAGPOSE_DATA_DIR");
-  return g_build_filename (dir ? dir : "data", name, NULL);
-}
 
 static GArray *
 parse_list (const char *s, const char *option)
@@ -182,9 +177,9 @@ main (int argc, char **argv)
     return 2;
   }
   if (lut_path == NULL)
-    lut_path = data_file ("h811.lut");
+    lut_path = tp_tool_data_file ("h811.lut");
   if (camera_path == NULL)
-    camera_path = data_file ("h811-camera.yml");
+    camera_path = tp_tool_data_file ("h811-camera.yml");
   GArray *qds = parse_list (qd_list ? qd_list : "1,2,4", "qd");
   GArray *nts = parse_list (nt_list ? nt_list : "1,2", "nt");
   if (solver == NULL)

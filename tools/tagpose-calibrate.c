@@ -17,6 +17,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose/tp-calib.h>
 
+#include "tagpose-tool.h"
+
 static char *opt_lut = NULL, *opt_out = NULL, *opt_camera = NULL, *opt_lut_out = NULL;
 static char *opt_distortion = NULL, *opt_principal_point = NULL, *opt_loss = NULL;
 static char **opt_distance_images = NULL;
@@ -87,31 +89,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
-
-/* Fails with an error naming @option. */
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...)
-{
-  va_list args;
-  char *msg;
-  va_start (args, format);
-  msg = g_strdup_vprintf (format, args);
-  va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
-  g_free (msg);
-  return FALSE;
-}
-
-/* A default data file: $TAGPOSE_DATA_DIR/@name, else data/@name. */
-static char *
-default_data_file (const char *name)
-{
-  const char *dir = g_getenv ("TAGPOSE_DATA_DIR");
-  return g_build_filename (dir != NULL && *dir != '\0' ? dir : "data", name, NULL);
-}
-
 /* Parses "CX,CY". */
 static gboolean
 parse_pair (const char *text, double out[2])
@@ -131,38 +108,38 @@ make_options (int n_images, TpCalibOptions *o, TpDetectorParams *dp, GError **er
 {
   tp_calib_options_init (o);
   if (n_images < 1)
-    return bad_option (error, "IMAGE", "give at least one image");
+    return tp_tool_bad_option (error, "IMAGE", "give at least one image");
   if (opt_distortion != NULL && !tp_dist_model_from_name (opt_distortion, &o->dist_model))
-    return bad_option (error, "--distortion", "unknown model '%s' (none, k1k2, k1k2p1p2k3, "
+    return tp_tool_bad_option (error, "--distortion", "unknown model '%s' (none, k1k2, k1k2p1p2k3, "
         "rational)", opt_distortion);
   if (opt_loss != NULL && !tp_loss_from_name (opt_loss, &o->loss))
-    return bad_option (error, "--loss", "unknown loss '%s' (none, huber, cauchy)", opt_loss);
+    return tp_tool_bad_option (error, "--loss", "unknown loss '%s' (none, huber, cauchy)", opt_loss);
   if (!(opt_loss_scale > 0))
-    return bad_option (error, "--loss-scale", "must be > 0 (got %g)", opt_loss_scale);
+    return tp_tool_bad_option (error, "--loss-scale", "must be > 0 (got %g)", opt_loss_scale);
   if (opt_principal_point != NULL && opt_free_principal_point)
-    return bad_option (error, "--principal-point", "cannot be combined with "
+    return tp_tool_bad_option (error, "--principal-point", "cannot be combined with "
         "--free-principal-point");
   if (opt_principal_point != NULL && !parse_pair (opt_principal_point, o->principal_point))
-    return bad_option (error, "--principal-point", "expected CX,CY, got '%s'",
+    return tp_tool_bad_option (error, "--principal-point", "expected CX,CY, got '%s'",
         opt_principal_point);
   if (!(opt_fx >= 0))
-    return bad_option (error, "--fx", "must be > 0 (got %g)", opt_fx);
+    return tp_tool_bad_option (error, "--fx", "must be > 0 (got %g)", opt_fx);
   if (opt_fix_focal && opt_fx == 0)
-    return bad_option (error, "--fix-focal", "needs --fx");
+    return tp_tool_bad_option (error, "--fix-focal", "needs --fx");
   if (!(opt_reject_px >= 0))
-    return bad_option (error, "--reject-px", "must be >= 0 (got %g)", opt_reject_px);
+    return tp_tool_bad_option (error, "--reject-px", "must be >= 0 (got %g)", opt_reject_px);
   if ((opt_distance != 0 || opt_pixel_size != 0 || opt_distance_images != NULL)
       && !(opt_distance > 0 && opt_pixel_size > 0))
-    return bad_option (error, "--distance", "eq. (17) needs both --distance and --pixel-size "
+    return tp_tool_bad_option (error, "--distance", "eq. (17) needs both --distance and --pixel-size "
         "> 0");
   if (opt_distance > 0 && opt_camera != NULL)
-    return bad_option (error, "--distance", "refines a calibration made here, not --camera");
+    return tp_tool_bad_option (error, "--distance", "refines a calibration made here, not --camera");
   if (opt_fix_focal && opt_distance > 0)
-    return bad_option (error, "--fix-focal", "cannot be combined with --distance");
+    return tp_tool_bad_option (error, "--fix-focal", "cannot be combined with --distance");
   if (opt_min_views < 1)
-    return bad_option (error, "--min-views", "must be >= 1 (got %d)", opt_min_views);
+    return tp_tool_bad_option (error, "--min-views", "must be >= 1 (got %d)", opt_min_views);
   if (opt_camera != NULL && opt_lut_out == NULL)
-    return bad_option (error, "--camera", "is for the array calibration: give --lut-out");
+    return tp_tool_bad_option (error, "--camera", "is for the array calibration: give --lut-out");
   o->fix_principal_point = !opt_free_principal_point;
   o->fix_aspect = !opt_free_aspect;
   o->fx = opt_fx;
@@ -174,11 +151,11 @@ make_options (int n_images, TpCalibOptions *o, TpDetectorParams *dp, GError **er
   o->array_fix_camera = opt_fix_camera || opt_camera != NULL;
 
   if (!(opt_quad_decimate >= 1))
-    return bad_option (error, "--quad-decimate", "must be >= 1 (got %g)", opt_quad_decimate);
+    return tp_tool_bad_option (error, "--quad-decimate", "must be >= 1 (got %g)", opt_quad_decimate);
   if (opt_nthreads < 1)
-    return bad_option (error, "--nthreads", "must be >= 1 (got %d)", opt_nthreads);
+    return tp_tool_bad_option (error, "--nthreads", "must be >= 1 (got %d)", opt_nthreads);
   if (!(opt_border >= 0))
-    return bad_option (error, "--border", "must be >= 0 (got %g)", opt_border);
+    return tp_tool_bad_option (error, "--border", "must be >= 0 (got %g)", opt_border);
   dp->quad_decimate = opt_quad_decimate;
   dp->nthreads = opt_nthreads;
   dp->border_px = opt_border;
@@ -347,7 +324,7 @@ main (int argc, char **argv)
   }
   g_option_context_free (ctx);
   if (opt_lut == NULL)
-    opt_lut = default_data_file ("h811.lut");
+    opt_lut = tp_tool_data_file ("h811.lut");
 
   /* Inputs: failures here are bad arguments (exit 2). */
   lut = tp_lut_load (opt_lut, &error);

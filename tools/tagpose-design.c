@@ -18,6 +18,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose/tp-design.h>
 
+#include "tagpose-tool.h"
+
 /* Design inputs; NAN / NULL / 0 mean "not given". */
 static gboolean opt_paper = FALSE;
 static double opt_pixel_um = NAN, opt_focal = NAN, opt_distance = NAN, opt_spacer = NAN;
@@ -93,23 +95,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-/* Fails with an error naming @option. */
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
-
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...)
-{
-  va_list args;
-  char *msg;
-  va_start (args, format);
-  msg = g_strdup_vprintf (format, args);
-  va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
-  g_free (msg);
-  return FALSE;
-}
-
 /* Splits @text at commas into exactly @n finite doubles. */
 static gboolean
 parse_doubles (const char *text, int n, double *out)
@@ -175,34 +160,34 @@ params_from_options (TpDesignParams *p, TpCamera *cam, gboolean *have_cam, TpLut
     p->tag_mm = min_size;
     p->family = (*lut)->family;
     if (opt_family != NULL && g_strcmp0 (opt_family, (*lut)->family) != 0)
-      return bad_option (error, "--family", "'%s' differs from the family of %s (%s)",
+      return tp_tool_bad_option (error, "--family", "'%s' differs from the family of %s (%s)",
           opt_family, opt_lut, (*lut)->family);
   }
 
   if (opt_resolution != NULL) {
     int w, h;
     if (!parse_pair (opt_resolution, &w, &h))
-      return bad_option (error, "--resolution", "expected WxH in px, got '%s'", opt_resolution);
+      return tp_tool_bad_option (error, "--resolution", "expected WxH in px, got '%s'", opt_resolution);
     if (*have_cam && (w != cam->width || h != cam->height))
-      return bad_option (error, "--resolution", "%dx%d differs from %s (%dx%d)", w, h,
+      return tp_tool_bad_option (error, "--resolution", "%dx%d differs from %s (%dx%d)", w, h,
           opt_camera, cam->width, cam->height);
     p->res_x = w;
     p->res_y = h;
   }
   if (isnan (opt_pixel_um))
-    return bad_option (error, "--pixel-um", "is required");
+    return tp_tool_bad_option (error, "--pixel-um", "is required");
   p->pixel_mm = opt_pixel_um * 1e-3;
   if (p->res_x == 0)
-    return bad_option (error, "--resolution", "is required (or --camera)");
+    return tp_tool_bad_option (error, "--resolution", "is required (or --camera)");
   if (isnan (opt_distance))
-    return bad_option (error, "--distance", "is required");
+    return tp_tool_bad_option (error, "--distance", "is required");
   if (opt_travel == NULL || !parse_doubles (opt_travel, 3, p->travel_mm))
-    return bad_option (error, "--travel", "expected TX,TY,TZ in mm, got '%s'",
+    return tp_tool_bad_option (error, "--travel", "expected TX,TY,TZ in mm, got '%s'",
         opt_travel ? opt_travel : "nothing");
 
   int n_b = !isnan (opt_image_distance) + !isnan (opt_fx_px) + *have_cam;
   if (n_b > 1)
-    return bad_option (error, "--image-distance/--fx-px/--camera", "give only one of them");
+    return tp_tool_bad_option (error, "--image-distance/--fx-px/--camera", "give only one of them");
   take (&p->image_distance_mm, opt_image_distance);
   if (!isnan (opt_fx_px))
     p->image_distance_mm = opt_fx_px * p->pixel_mm;
@@ -221,7 +206,7 @@ params_from_options (TpDesignParams *p, TpCamera *cam, gboolean *have_cam, TpLut
   if (opt_family != NULL)
     p->family = opt_family;
   if (opt_tags != NULL && !parse_pair (opt_tags, &p->n_x, &p->n_y))
-    return bad_option (error, "--tags", "expected NXxNY, e.g. 2x2, got '%s'", opt_tags);
+    return tp_tool_bad_option (error, "--tags", "expected NXxNY, e.g. 2x2, got '%s'", opt_tags);
   return TRUE;
 }
 
@@ -233,19 +218,19 @@ sweep_from_options (const TpDesignParams *p, double min_tag_mm, TpDesignSweep *s
   tp_design_sweep_init (s);
   memcpy (s->travel_mm, p->travel_mm, sizeof (s->travel_mm));
   if (opt_rotation != NULL && !parse_doubles (opt_rotation, 3, s->travel_deg))
-    return bad_option (error, "--rotation", "expected RX,RY,RZ in degrees, got '%s'",
+    return tp_tool_bad_option (error, "--rotation", "expected RX,RY,RZ in degrees, got '%s'",
         opt_rotation);
   if (opt_pivot != NULL && !parse_doubles (opt_pivot, 3, s->pivot_mm))
-    return bad_option (error, "--pivot", "expected X,Y,Z in mm, got '%s'", opt_pivot);
+    return tp_tool_bad_option (error, "--pivot", "expected X,Y,Z in mm, got '%s'", opt_pivot);
   s->step_mm = isnan (opt_step) ? min_tag_mm / 8.0 : opt_step;
   if (!(s->step_mm > 0.0))
-    return bad_option (error, "--step", "must be > 0 (got %g)", s->step_mm);
+    return tp_tool_bad_option (error, "--step", "must be > 0 (got %g)", s->step_mm);
   if (opt_levels_z < 1)
-    return bad_option (error, "--levels-z", "must be >= 1 (got %d)", opt_levels_z);
+    return tp_tool_bad_option (error, "--levels-z", "must be >= 1 (got %d)", opt_levels_z);
   if (opt_levels_rot < 1)
-    return bad_option (error, "--levels-rot", "must be >= 1 (got %d)", opt_levels_rot);
+    return tp_tool_bad_option (error, "--levels-rot", "must be >= 1 (got %d)", opt_levels_rot);
   if (!(opt_margin_px >= 0.0))
-    return bad_option (error, "--margin-px", "must be >= 0 (got %g)", opt_margin_px);
+    return tp_tool_bad_option (error, "--margin-px", "must be >= 0 (got %g)", opt_margin_px);
   s->levels_z = opt_levels_z;
   s->levels_rot = opt_levels_rot;
   s->margin_px = opt_margin_px;

@@ -27,6 +27,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose/tp-trajectory.h>
 
+#include "tagpose-tool.h"
+
 /* The home pose of tagpose-render: the array centred where the h811 camera's 2448 px span
  * 13.03 mm of it. */
 #define HOME_Z_MM (13742.116 * 13.03 / 2448.0)
@@ -492,31 +494,6 @@ fill_frame (ArvBuffer *buffer, void *data, guint32 exposure_time_us, guint32 gai
 
 /* ---- Set-up ---- */
 
-/* Fails with an error naming @option. */
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
-
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...)
-{
-  va_list args;
-  char *msg;
-  va_start (args, format);
-  msg = g_strdup_vprintf (format, args);
-  va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
-  g_free (msg);
-  return FALSE;
-}
-
-/* A default data file: $TAGPOSE_DATA_DIR/@name, else data/@name. */
-static char *
-default_data_file (const char *name)
-{
-  const char *dir = g_getenv ("TAGPOSE_DATA_DIR");
-  return g_build_filename (dir != NULL && *dir != '\0' ? dir : "data", name, NULL);
-}
-
 /* TRUE for "lo" and IPv4 loopback addresses. */
 static gboolean
 is_loopback (const char *name)
@@ -566,36 +543,36 @@ check_options (GError **error)
   int n_modes = (opt_poses != NULL) + (opt_staircase != NULL) + (opt_sine != NULL);
 
   if (n_modes > 1)
-    return bad_option (error, "--poses/--staircase/--sine", "choose one of them");
+    return tp_tool_bad_option (error, "--poses/--staircase/--sine", "choose one of them");
   if (opt_poses != NULL && opt_pose != NULL)
-    return bad_option (error, "--pose", "cannot be combined with --poses");
+    return tp_tool_bad_option (error, "--pose", "cannot be combined with --poses");
   if (!is_loopback (opt_interface))
-    return bad_option (error, "--interface",
+    return tp_tool_bad_option (error, "--interface",
         "'%s' is not loopback: tagpose-fakecam serves 127.0.0.0/8 ('lo') only", opt_interface);
   if (opt_serial[0] == '\0' || strlen (opt_serial) >= 16)
-    return bad_option (error, "--serial", "needs 1 to 15 characters (got '%s')", opt_serial);
+    return tp_tool_bad_option (error, "--serial", "needs 1 to 15 characters (got '%s')", opt_serial);
   if (!(opt_frame_rate >= 0.1 && opt_frame_rate <= 120.0))
-    return bad_option (error, "--frame-rate", "must be in 0.1 .. 120 Hz (got %g)",
+    return tp_tool_bad_option (error, "--frame-rate", "must be in 0.1 .. 120 Hz (got %g)",
         opt_frame_rate);
   if (!(opt_reference_exposure >= 10.0 && opt_reference_exposure <= 1e6))
-    return bad_option (error, "--reference-exposure", "must be in 10 .. 1000000 us (got %g)",
+    return tp_tool_bad_option (error, "--reference-exposure", "must be in 10 .. 1000000 us (got %g)",
         opt_reference_exposure);
   if (!(opt_lost_ratio >= 0.0 && opt_lost_ratio <= 1.0))
-    return bad_option (error, "--lost-packet-ratio", "must be in 0 .. 1 (got %g)",
+    return tp_tool_bad_option (error, "--lost-packet-ratio", "must be in 0 .. 1 (got %g)",
         opt_lost_ratio);
   if (!(opt_noise >= 0.0 && isfinite (opt_noise)))
-    return bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
+    return tp_tool_bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
   if (!(opt_blur >= 0.0 && isfinite (opt_blur)))
-    return bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
+    return tp_tool_bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
   if (opt_supersample < 1)
-    return bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
+    return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (opt_threads < 1 || opt_threads > 64)
-    return bad_option (error, "--threads", "must be in 1 .. 64 (got %d)", opt_threads);
+    return tp_tool_bad_option (error, "--threads", "must be in 1 .. 64 (got %d)", opt_threads);
   if (opt_render_ahead < -1 || opt_render_ahead > 10000)
-    return bad_option (error, "--render-ahead", "must be in 0 .. 10000 (got %d)",
+    return tp_tool_bad_option (error, "--render-ahead", "must be in 0 .. 10000 (got %d)",
         opt_render_ahead);
   if (opt_cache_mb < 1)
-    return bad_option (error, "--cache-mb", "must be >= 1 (got %d)", opt_cache_mb);
+    return tp_tool_bad_option (error, "--cache-mb", "must be >= 1 (got %d)", opt_cache_mb);
   return TRUE;
 }
 
@@ -791,11 +768,11 @@ main (int argc, char **argv)
     goto out;
   }
   if (opt_lut == NULL)
-    opt_lut = default_data_file ("h811.lut");
+    opt_lut = tp_tool_data_file ("h811.lut");
   if (opt_camera == NULL)
-    opt_camera = default_data_file ("h811-camera.yml");
+    opt_camera = tp_tool_data_file ("h811-camera.yml");
   if (opt_xml == NULL)
-    opt_xml = default_data_file ("tagpose-fakecam.xml");
+    opt_xml = tp_tool_data_file ("tagpose-fakecam.xml");
 
   fc.lut = tp_lut_load (opt_lut, &error);
   if (fc.lut == NULL) {

@@ -19,6 +19,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose/tp-trajectory.h>
 
+#include "tagpose-tool.h"
+
 /* The home pose: the array centred 13742.116 · 13.03 / 2448 mm in front of the h811 camera,
  * where its 2448 px span 13.03 mm of the array. */
 #define HOME_Z_MM (13742.116 * 13.03 / 2448.0)
@@ -86,31 +88,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-/* Fails with an error naming @option. */
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
-
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...)
-{
-  va_list args;
-  char *msg;
-  va_start (args, format);
-  msg = g_strdup_vprintf (format, args);
-  va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
-  g_free (msg);
-  return FALSE;
-}
-
-/* A default data file: $TAGPOSE_DATA_DIR/@name, else data/@name. */
-static char *
-default_data_file (const char *name)
-{
-  const char *dir = g_getenv ("TAGPOSE_DATA_DIR");
-  return g_build_filename (dir != NULL && *dir != '\0' ? dir : "data", name, NULL);
-}
-
 static gboolean
 check_options (GError **error)
 {
@@ -118,26 +95,26 @@ check_options (GError **error)
       + (opt_random != 0);
 
   if (opt_out_dir == NULL)
-    return bad_option (error, "--out-dir", "is required");
+    return tp_tool_bad_option (error, "--out-dir", "is required");
   if (n_modes > 1)
-    return bad_option (error, "--poses/--staircase/--sine/--random", "choose one of them");
+    return tp_tool_bad_option (error, "--poses/--staircase/--sine/--random", "choose one of them");
   if (opt_poses != NULL && opt_pose != NULL)
-    return bad_option (error, "--pose", "cannot be combined with --poses");
+    return tp_tool_bad_option (error, "--pose", "cannot be combined with --poses");
   if (opt_random < 0)
-    return bad_option (error, "--random", "needs N >= 1 (got %d)", opt_random);
+    return tp_tool_bad_option (error, "--random", "needs N >= 1 (got %d)", opt_random);
   if (!(opt_random_xy >= 0.0) || !(opt_random_z >= 0.0) || !(opt_random_rxy >= 0.0)
       || !(opt_random_rz >= 0.0))
-    return bad_option (error, "--random-*", "ranges must be >= 0");
+    return tp_tool_bad_option (error, "--random-*", "ranges must be >= 0");
   if (!(opt_noise >= 0.0))
-    return bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
+    return tp_tool_bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
   if (!(opt_blur >= 0.0))
-    return bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
+    return tp_tool_bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
   if (!(opt_exposure >= 0.0))
-    return bad_option (error, "--exposure", "must be >= 0 (got %g)", opt_exposure);
+    return tp_tool_bad_option (error, "--exposure", "must be >= 0 (got %g)", opt_exposure);
   if (opt_supersample < 1)
-    return bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
+    return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (!(opt_fps > 0.0 && isfinite (opt_fps)))
-    return bad_option (error, "--fps", "must be > 0 (got %g)", opt_fps);
+    return tp_tool_bad_option (error, "--fps", "must be > 0 (got %g)", opt_fps);
   return TRUE;
 }
 
@@ -272,9 +249,9 @@ main (int argc, char **argv)
     goto out;
   }
   if (opt_lut == NULL)
-    opt_lut = default_data_file ("h811.lut");
+    opt_lut = tp_tool_data_file ("h811.lut");
   if (opt_camera == NULL)
-    opt_camera = default_data_file ("h811-camera.yml");
+    opt_camera = tp_tool_data_file ("h811-camera.yml");
 
   lut = tp_lut_load (opt_lut, &error);
   if (lut == NULL) {

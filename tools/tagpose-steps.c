@@ -15,6 +15,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose/tp-steps.h>
 
+#include "tagpose-tool.h"
+
 static char *opt_axis = NULL, *opt_step = NULL, *opt_limits = NULL, *opt_plot = NULL;
 static int opt_steps = 0, opt_images = 0, opt_window = 8, opt_min_images = 3;
 static gboolean opt_find = FALSE, opt_quiet = FALSE;
@@ -47,23 +49,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...) G_GNUC_PRINTF (3, 4);
-
-static gboolean
-bad_option (GError **error, const char *option, const char *format, ...)
-{
-  va_list args;
-  char *msg;
-
-  va_start (args, format);
-  msg = g_strdup_vprintf (format, args);
-  va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
-  g_free (msg);
-  return FALSE;
-}
-
 /* A unit suffix of --step: its size in mm (translations) or degrees (rotations). */
 typedef struct {
   const char *name;
@@ -86,7 +71,7 @@ parse_step (TpStepsAxis axis, double *step, GError **error)
   double v = g_ascii_strtod (opt_step, &end), size = -1.0;
 
   if (end == opt_step)
-    return bad_option (error, "--step", "expected a number with an optional unit, got '%s'",
+    return tp_tool_bad_option (error, "--step", "expected a number with an optional unit, got '%s'",
         opt_step);
   while (*end == ' ')
     end++;
@@ -95,15 +80,15 @@ parse_step (TpStepsAxis axis, double *step, GError **error)
   for (guint i = 0; size < 0.0 && i < G_N_ELEMENTS (step_units); i++)
     if (strcmp (end, step_units[i].name) == 0) {
       if (step_units[i].rotation != rotation)
-        return bad_option (error, "--step", "unit '%s' does not fit axis %s", end,
+        return tp_tool_bad_option (error, "--step", "unit '%s' does not fit axis %s", end,
             tp_steps_axis_name (axis));
       size = step_units[i].size;
     }
   if (size < 0.0)
-    return bad_option (error, "--step", "unknown unit '%s' (nm um µm mm, deg rad mrad urad)",
+    return tp_tool_bad_option (error, "--step", "unknown unit '%s' (nm um µm mm, deg rad mrad urad)",
         end);
   if (!(v > 0.0) || !isfinite (v))
-    return bad_option (error, "--step", "must be > 0 (got '%s')", opt_step);
+    return tp_tool_bad_option (error, "--step", "must be > 0 (got '%s')", opt_step);
   *step = rotation ? v * size : v * size / opt_unit_in_mm;
   return TRUE;
 }
@@ -126,7 +111,7 @@ parse_limits (TpStepsLimits *limits, GError **error)
   }
   g_strfreev (parts);
   if (!ok)
-    return bad_option (error, "--limits", "expected three percentages >= 0, got '%s'",
+    return tp_tool_bad_option (error, "--limits", "expected three percentages >= 0, got '%s'",
         opt_limits);
   limits->delta = pct[0] / 100.0;
   limits->s_std = pct[1] / 100.0;
@@ -139,26 +124,26 @@ check_options (int argc, TpStepsAxis *axis, double *step, TpStepsLimits *limits,
     GError **error)
 {
   if (argc != 2)
-    return bad_option (error, "POSES.csv", "exactly one pose table is needed");
+    return tp_tool_bad_option (error, "POSES.csv", "exactly one pose table is needed");
   if (opt_axis == NULL)
-    return bad_option (error, "--axis", "is required");
+    return tp_tool_bad_option (error, "--axis", "is required");
   if (!tp_steps_axis_from_name (opt_axis, axis))
-    return bad_option (error, "--axis", "unknown axis '%s' (x y z rx ry rz)", opt_axis);
+    return tp_tool_bad_option (error, "--axis", "unknown axis '%s' (x y z rx ry rz)", opt_axis);
   if (!(opt_unit_in_mm > 0.0) || !isfinite (opt_unit_in_mm))
-    return bad_option (error, "--unit-in-mm", "must be > 0 (got %g)", opt_unit_in_mm);
+    return tp_tool_bad_option (error, "--unit-in-mm", "must be > 0 (got %g)", opt_unit_in_mm);
   if (opt_step == NULL)
-    return bad_option (error, "--step", "is required");
+    return tp_tool_bad_option (error, "--step", "is required");
   if (!parse_step (*axis, step, error))
     return FALSE;
   if (opt_find && (opt_steps != 0 || opt_images != 0))
-    return bad_option (error, "--find-plateaus", "cannot be combined with --steps/--images");
+    return tp_tool_bad_option (error, "--find-plateaus", "cannot be combined with --steps/--images");
   if (!opt_find && (opt_steps < 1 || opt_images < 2))
-    return bad_option (error, "--steps/--images",
+    return tp_tool_bad_option (error, "--steps/--images",
         "need N >= 1 steps and M >= 2 images per position (or --find-plateaus)");
   if (opt_min_images < 2)
-    return bad_option (error, "--min-images", "must be >= 2 (got %d)", opt_min_images);
+    return tp_tool_bad_option (error, "--min-images", "must be >= 2 (got %d)", opt_min_images);
   if (opt_window < 1)
-    return bad_option (error, "--window", "must be >= 1 (got %d)", opt_window);
+    return tp_tool_bad_option (error, "--window", "must be >= 1 (got %d)", opt_window);
   return parse_limits (limits, error);
 }
 

@@ -1,0 +1,25 @@
+/* tagpose-tool.c — small helpers the command-line tools share. */
+#include "tagpose-tool.h"
+
+#include <tagpose/tp-error.h>
+
+gboolean
+tp_tool_bad_option (GError **error, const char *option, const char *format, ...)
+{
+  va_list args;
+  char *msg;
+
+  va_start (args, format);
+  msg = g_strdup_vprintf (format, args);
+  va_end (args);
+  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
+  g_free (msg);
+  return FALSE;
+}
+
+char *
+tp_tool_data_file (const char *name)
+{
+  const char *dir = g_getenv ("TAGPOSE_DATA_DIR");
+  return g_build_filename (dir != NULL && *dir != '\0' ? dir : "data", name, NULL);
+}

@@ -1,0 +1,11 @@
+/* tagpose-tool.h — small helpers the command-line tools share. */
+#pragma once
+
+#include <glib.h>
+
+/* Sets @error (TP_ERROR_INVALID_ARG) to "OPTION: message" and returns FALSE. */
+gboolean tp_tool_bad_option (GError **error, const char *option, const char *format, ...)
+    G_GNUC_PRINTF (3, 4);
+
+/* A default data file: $TAGPOSE_DATA_DIR/@name, else data/@name. g_free() it. */
+char *tp_tool_data_file (const char *name);
