@@ -9,7 +9,6 @@ project('tagpose', ['c', 'cpp'],
     'buildtype=debugoptimized',
   ])
 
-fs = import('fs')
 pkg = import('pkgconfig')
 
 cc = meson.get_compiler('c')

@@ -22,9 +22,7 @@ tagpose_header_names = [
 ]
 tagpose_headers = []
 foreach h : tagpose_header_names
-  if fs.exists('tagpose' / h)
-    tagpose_headers += files('tagpose' / h)
-  endif
+  tagpose_headers += files('tagpose' / h)
 endforeach
 
 tagpose_source_names = [
@@ -51,12 +49,7 @@ tagpose_source_names = [
   'tp-steps.c',          # minimal incremental motion, eqs. 19-23
   'tp-plot.c',           # PNG plots (cairo)
 ]
-tagpose_sources = []
-foreach s : tagpose_source_names
-  if fs.exists(s)
-    tagpose_sources += files(s)
-  endif
-endforeach
+tagpose_sources = files(tagpose_source_names)
 
 tagpose_inc = include_directories('.', 'tagpose')
 

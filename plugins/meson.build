@@ -6,12 +6,7 @@ plugin_source_names = [
   'gstmadfuse.c',
   'gstposesink.c',
 ]
-plugin_sources = []
-foreach s : plugin_source_names
-  if fs.exists(s)
-    plugin_sources += files(s)
-  endif
-endforeach
+plugin_sources = files(plugin_source_names)
 
 # Installed where GStreamer looks (its pkg-config pluginsdir) unless told otherwise.
 plugins_install_dir = get_option('gst_plugins_dir')

@@ -35,17 +35,15 @@ unit_tests = {
 }
 
 foreach name, uses_gst : unit_tests
-  if fs.exists(name + '.c')
-    deps = [tagpose_dep, cmocka_dep, apriltag_dep]
-    if uses_gst
-      deps += [tagpose_meta_dep, gst_check_dep, gst_base_dep, gst_video_dep]
-    endif
-    if name == 'test-fakecam'
-      deps += [aravis_dep]   # ArvCamera of aravissrc, for its software trigger
-    endif
-    exe = executable(name, [name + '.c', 'tp-test-util.c'],
-      include_directories : include_directories('.'),
-      dependencies : deps)
-    test(name, exe, env : test_env, timeout : 300, is_parallel : not uses_gst or name != 'test-pipeline')
+  deps = [tagpose_dep, cmocka_dep, apriltag_dep]
+  if uses_gst
+    deps += [tagpose_meta_dep, gst_check_dep, gst_base_dep, gst_video_dep]
   endif
+  if name == 'test-fakecam'
+    deps += [aravis_dep]   # ArvCamera of aravissrc, for its software trigger
+  endif
+  exe = executable(name, [name + '.c', 'tp-test-util.c'],
+    include_directories : include_directories('.'),
+    dependencies : deps)
+  test(name, exe, env : test_env, timeout : 300)
 endforeach

@@ -12,18 +12,14 @@ tool_names = {
 }
 tools = {}
 foreach t, extra : tool_names
-  if fs.exists(t + '.c')
-    tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
-      dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
-      install : true) }
-  endif
+  tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
+    dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
+    install : true) }
 endforeach
 
-if 'tagpose-bench' in tools
-  # `meson test -C build --benchmark` prints the frame rates; it needs the uninstalled plugin.
-  bench_env = environment()
-  bench_env.set('GST_PLUGIN_PATH', meson.project_build_root() / 'plugins')
-  bench_env.set('GST_REGISTRY', meson.project_build_root() / 'registry-bench.bin')
-  bench_env.set('TAGPOSE_DATA_DIR', datadir)
-  benchmark('pipeline-fps', tools['tagpose-bench'], env : bench_env, timeout : 1800, verbose : true)
-endif
+# `meson test -C build --benchmark` prints the frame rates; it needs the uninstalled plugin.
+bench_env = environment()
+bench_env.set('GST_PLUGIN_PATH', meson.project_build_root() / 'plugins')
+bench_env.set('GST_REGISTRY', meson.project_build_root() / 'registry-bench.bin')
+bench_env.set('TAGPOSE_DATA_DIR', datadir)
+benchmark('pipeline-fps', tools['tagpose-bench'], env : bench_env, timeout : 1800, verbose : true)
