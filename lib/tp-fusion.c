@@ -36,6 +36,11 @@ tp_rot_mean (const double *Rs, const double *w, int n, double R_out[9])
    * order in the spread. */
   double M[9] = { 0 };
 
+  if (n == 1) {
+    /* The mean of one rotation is itself, bit for bit (a window of 1 passes poses through). */
+    memcpy (R_out, Rs, sizeof M);
+    return;
+  }
   for (int i = 0; i < n; i++) {
     double wi = w != NULL ? w[i] : 1.0;
     for (int k = 0; k < 9; k++)

@@ -36,14 +36,6 @@
 #define CLEAN_MAX_PX 0.015
 #define CLEAN_BIAS_PX 0.003
 
-/* Refined minus projected corners. */
-typedef struct {
-  double max;             /* largest error, px */
-  double sum_sq;          /* sum of squared errors, px² */
-  double sum[2];          /* sum of the error vectors, px */
-  double sum_radial;      /* sum of the errors along centre -> corner (tag scale), px */
-  int n;
-} CornerStats;
 
 /* Where the seeds come from. */
 typedef enum {
@@ -142,54 +134,11 @@ true_corners (const Scene *sc, const TpLutTag *tag, double uv[4][2])
   return inside;
 }
 
-static void
-add_errors (CornerStats *s, const double got[4][2], const double want[4][2])
-{
-  double centre[2] = { 0, 0 };
-  for (int c = 0; c < 4; c++) {
-    centre[0] += 0.25 * want[c][0];
-    centre[1] += 0.25 * want[c][1];
-  }
-  for (int c = 0; c < 4; c++) {
-    double du = got[c][0] - want[c][0], dv = got[c][1] - want[c][1];
-    double ru = want[c][0] - centre[0], rv = want[c][1] - centre[1];
-    double e = hypot (du, dv);
-    s->max = MAX (s->max, e);
-    s->sum_sq += e * e;
-    s->sum[0] += du;
-    s->sum[1] += dv;
-    s->sum_radial += (du * ru + dv * rv) / hypot (ru, rv);
-    s->n++;
-  }
-}
-
-/* RMS of the corner error distances, px. */
-static double
-rms (const CornerStats *s)
-{
-  return sqrt (s->sum_sq / MAX (s->n, 1));
-}
-
 /* The larger component of the mean error vector, px. */
 static double
 bias (const CornerStats *s)
 {
-  return MAX (fabs (s->sum[0]), fabs (s->sum[1])) / MAX (s->n, 1);
-}
-
-/* The mean error along centre -> corner (positive: the quad came out too big), px. */
-static double
-radial (const CornerStats *s)
-{
-  return s->sum_radial / MAX (s->n, 1);
-}
-
-static void
-report (const char *what, const CornerStats *s)
-{
-  print_message ("%-40s %3d corners: RMS %.4f max %.4f mean (%+.4f, %+.4f) radial %+.4f px\n",
-      what, s->n, rms (s), s->max, s->sum[0] / MAX (s->n, 1), s->sum[1] / MAX (s->n, 1),
-      radial (s));
+  return MAX (fabs (tp_test_corner_stats_mean (s, 0)), fabs (tp_test_corner_stats_mean (s, 1)));
 }
 
 static const apriltag_detection_t *
@@ -272,7 +221,7 @@ refine_scene (const Scene *sc, SeedKind kind, CornerStats *refined, CornerStats 
           corners[c][k] = det->p[c][k] - 0.5;
     }
     if (seeds != NULL)
-      add_errors (seeds, (const double (*)[2]) corners, (const double (*)[2]) truth);
+      tp_test_corner_stats_add (seeds, (const double (*)[2]) corners, (const double (*)[2]) truth);
     t0 = cpu_time_us ();
     ok = tp_refine_quad (sc->img, sc->cam->width, sc->cam->height, sc->cam->width, corners, &rp,
         &st, &error);
@@ -289,7 +238,7 @@ refine_scene (const Scene *sc, SeedKind kind, CornerStats *refined, CornerStats 
       assert_true (st.residual_rms_px[e] < 0.05);
       assert_true (fabs (st.contrast[e] - 195.0) < 20.0);
     }
-    add_errors (refined, (const double (*)[2]) corners, (const double (*)[2]) truth);
+    tp_test_corner_stats_add (refined, (const double (*)[2]) corners, (const double (*)[2]) truth);
   }
   assert_true (n_tags >= 4);
 
@@ -323,9 +272,9 @@ report_all (const char *what, const CornerStats *perturbed, const CornerStats *a
 {
   char *a = g_strdup_printf ("%s, seeds ±%.1f px:", what, SEED_ERROR_PX);
   char *b = g_strdup_printf ("%s, libapriltag seeds:", what);
-  report (a, perturbed);
-  report (b, apriltag);
-  report ("  (libapriltag itself)", apriltag_seeds);
+  tp_test_corner_stats_print (a, perturbed);
+  tp_test_corner_stats_print (b, apriltag);
+  tp_test_corner_stats_print ("  (libapriltag itself)", apriltag_seeds);
   g_free (a);
   g_free (b);
 }
@@ -334,10 +283,10 @@ static void
 assert_clean (const CornerStats *s)
 {
   assert_true (s->n >= 16);
-  assert_true (rms (s) < CLEAN_RMS_PX);
+  assert_true (tp_test_corner_stats_rms (s) < CLEAN_RMS_PX);
   assert_true (s->max < CLEAN_MAX_PX);
   assert_true (bias (s) < CLEAN_BIAS_PX);
-  assert_true (fabs (radial (s)) < CLEAN_BIAS_PX);
+  assert_true (fabs (tp_test_corner_stats_radial (s)) < CLEAN_BIAS_PX);
 }
 
 /* (a) The paper's camera at home (edges along the pixel axes, where libapriltag is worst),
@@ -416,9 +365,9 @@ test_noise (void **state)
   paper_camera (&paper);
   measure (lut, &paper, paper_poses, 2, NOISE_DN, &perturbed, &apriltag, &seeds, NULL, NULL);
   report_all ("paper camera, 2 DN noise", &perturbed, &apriltag, &seeds);
-  assert_true (rms (&perturbed) < 0.008 && rms (&apriltag) < 0.008);
-  assert_true (bias (&perturbed) < 0.003 && fabs (radial (&perturbed)) < 0.003);
-  assert_true (bias (&apriltag) < 0.003 && fabs (radial (&apriltag)) < 0.003);
+  assert_true (tp_test_corner_stats_rms (&perturbed) < 0.008 && tp_test_corner_stats_rms (&apriltag) < 0.008);
+  assert_true (bias (&perturbed) < 0.003 && fabs (tp_test_corner_stats_radial (&perturbed)) < 0.003);
+  assert_true (bias (&apriltag) < 0.003 && fabs (tp_test_corner_stats_radial (&apriltag)) < 0.003);
 
   memset (&perturbed, 0, sizeof (perturbed));
   memset (&apriltag, 0, sizeof (apriltag));
@@ -427,9 +376,9 @@ test_noise (void **state)
   measure (lut, &small, small_poses, G_N_ELEMENTS (small_poses), NOISE_DN, &perturbed,
       &apriltag, &seeds, NULL, NULL);
   report_all ("distorted small camera, 2 DN noise", &perturbed, &apriltag, &seeds);
-  assert_true (rms (&perturbed) < 0.02 && rms (&apriltag) < 0.02);
-  assert_true (bias (&perturbed) < 0.004 && fabs (radial (&perturbed)) < 0.004);
-  assert_true (bias (&apriltag) < 0.004 && fabs (radial (&apriltag)) < 0.004);
+  assert_true (tp_test_corner_stats_rms (&perturbed) < 0.02 && tp_test_corner_stats_rms (&apriltag) < 0.02);
+  assert_true (bias (&perturbed) < 0.004 && fabs (tp_test_corner_stats_radial (&perturbed)) < 0.004);
+  assert_true (bias (&apriltag) < 0.004 && fabs (tp_test_corner_stats_radial (&apriltag)) < 0.004);
   tp_lut_free (lut);
 }
 
@@ -457,7 +406,7 @@ test_reversed_border (void **state)
     refine_scene (&sc, SEED_PERTURBED, &refined, NULL, NULL, NULL);
     g_free (sc.img);
   }
-  report ("tagStandard41h12, seeds ±0.3 px:", &refined);
+  tp_test_corner_stats_print ("tagStandard41h12, seeds ±0.3 px:", &refined);
   assert_clean (&refined);
   tagStandard41h12_destroy (family);
   tp_lut_free (lut);

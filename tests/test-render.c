@@ -36,14 +36,6 @@
 #define CORNER_BIAS_PX 0.01
 #define ALIGNED_MAX_PX 0.35
 
-/* Detected minus projected corners. */
-typedef struct {
-  double max;             /* largest error, px */
-  double sum_sq;          /* sum of squared errors, px² */
-  double sum[2];          /* sum of the error vectors, px */
-  double sum_radial;      /* sum of the errors along centre -> corner (tag scale), px */
-  int n;
-} CornerStats;
 
 static TpLut *
 h811_grid (void)
@@ -136,33 +128,18 @@ check_corners (const TpLut *lut, const TpCamera *cam, const TpPose *pose, const 
       continue;
     }
     found++;
+    double got[4][2];
     for (int c = 0; c < 4; c++) {
-      double du = match->p[c][0] - 0.5 - uv[2 * c];
-      double dv = match->p[c][1] - 0.5 - uv[2 * c + 1];
-      double ru = uv[2 * c] - 0.25 * (uv[0] + uv[2] + uv[4] + uv[6]);
-      double rv = uv[2 * c + 1] - 0.25 * (uv[1] + uv[3] + uv[5] + uv[7]);
-      double e = hypot (du, dv);
-      stats->max = MAX (stats->max, e);
-      stats->sum_sq += e * e;
-      stats->sum[0] += du;
-      stats->sum[1] += dv;
-      stats->sum_radial += (du * ru + dv * rv) / hypot (ru, rv);
-      stats->n++;
+      got[c][0] = match->p[c][0] - 0.5;
+      got[c][1] = match->p[c][1] - 0.5;
     }
+    tp_test_corner_stats_add (stats, got, (const double (*)[2]) uv);
   }
   assert_true (expected >= 4);
   assert_int_equal (found, expected);
 
   apriltag_detections_destroy (dets);
   apriltag_detector_destroy (td);
-}
-
-static void
-report_stats (const char *what, const CornerStats *s)
-{
-  print_message ("%s: %d corners, max %.4f px, RMS %.4f px, mean (%+.4f, %+.4f) px, "
-      "mean radial %+.4f px\n", what, s->n, s->max, sqrt (s->sum_sq / MAX (s->n, 1)),
-      s->sum[0] / MAX (s->n, 1), s->sum[1] / MAX (s->n, 1), s->sum_radial / MAX (s->n, 1));
 }
 
 /* libapriltag's edge refinement reads whole pixels along each edge normal: each corner it
@@ -174,10 +151,10 @@ assert_corner_accuracy (const CornerStats *s)
 {
   assert_true (s->n >= 16);
   assert_true (s->max < CORNER_MAX_PX);
-  assert_true (sqrt (s->sum_sq / s->n) < CORNER_RMS_PX);
-  assert_true (fabs (s->sum[0] / s->n) < CORNER_BIAS_PX);
-  assert_true (fabs (s->sum[1] / s->n) < CORNER_BIAS_PX);
-  assert_true (fabs (s->sum_radial / s->n) < CORNER_BIAS_PX);
+  assert_true (tp_test_corner_stats_rms (s) < CORNER_RMS_PX);
+  assert_true (fabs (tp_test_corner_stats_mean (s, 0)) < CORNER_BIAS_PX);
+  assert_true (fabs (tp_test_corner_stats_mean (s, 1)) < CORNER_BIAS_PX);
+  assert_true (fabs (tp_test_corner_stats_radial (s)) < CORNER_BIAS_PX);
 }
 
 /* Renders @lut at each of @poses (x, y, z mm, rx, ry, rz degrees) and checks the corners. */
@@ -227,7 +204,7 @@ test_corners_match_projection (void **state)
   for (int distorted = 0; distorted <= 1; distorted++) {
     CornerStats stats = { 0 };
     check_grid_poses (general_poses, G_N_ELEMENTS (general_poses), distorted, &stats);
-    report_stats (distorted ? "distorted camera" : "pinhole camera", &stats);
+    tp_test_corner_stats_print (distorted ? "distorted camera" : "pinhole camera", &stats);
     assert_corner_accuracy (&stats);
   }
 }
@@ -246,7 +223,7 @@ test_corners_axis_aligned (void **state)
   for (int distorted = 0; distorted <= 1; distorted++) {
     CornerStats stats = { 0 };
     check_grid_poses (aligned_poses, G_N_ELEMENTS (aligned_poses), distorted, &stats);
-    report_stats (distorted ? "axis-aligned, distorted camera" : "axis-aligned, pinhole camera",
+    tp_test_corner_stats_print (distorted ? "axis-aligned, distorted camera" : "axis-aligned, pinhole camera",
         &stats);
     assert_true (stats.n >= 16);
     assert_true (stats.max < ALIGNED_MAX_PX);
@@ -285,7 +262,7 @@ test_off_plane_tags (void **state)
     g_assert_no_error (error);
   }
   check_poses (lut, family, poses, G_N_ELEMENTS (poses), TRUE, &stats);
-  report_stats ("off-plane tags", &stats);
+  tp_test_corner_stats_print ("off-plane tags", &stats);
   assert_corner_accuracy (&stats);
   tag36h11_destroy (family);
   tp_lut_free (lut);
@@ -308,7 +285,7 @@ test_other_family (void **state)
 
   g_assert_no_error (error);
   check_poses (lut, family, poses, G_N_ELEMENTS (poses), FALSE, &stats);
-  report_stats ("tagStandard41h12", &stats);
+  tp_test_corner_stats_print ("tagStandard41h12", &stats);
   assert_corner_accuracy (&stats);
   tagStandard41h12_destroy (family);
   tp_lut_free (lut);

@@ -2,6 +2,8 @@
 #include "tp-test-util.h"
 
 #include <glib/gstdio.h>
+#include <math.h>
+#include <stdio.h>
 
 char *
 tp_test_data_path (const char *name)
@@ -36,4 +38,53 @@ tp_test_rmtree (const char *dir)
   }
   g_dir_close (d);
   g_rmdir (dir);
+}
+
+void
+tp_test_corner_stats_add (CornerStats *s, const double got[4][2], const double want[4][2])
+{
+  double centre[2] = { 0, 0 };
+  for (int c = 0; c < 4; c++) {
+    centre[0] += 0.25 * want[c][0];
+    centre[1] += 0.25 * want[c][1];
+  }
+  for (int c = 0; c < 4; c++) {
+    double du = got[c][0] - want[c][0], dv = got[c][1] - want[c][1];
+    double ru = want[c][0] - centre[0], rv = want[c][1] - centre[1];
+    double e = hypot (du, dv);
+    s->max = MAX (s->max, e);
+    s->sum_sq += e * e;
+    s->sum[0] += du;
+    s->sum[1] += dv;
+    s->sum_radial += (du * ru + dv * rv) / hypot (ru, rv);
+    s->n++;
+  }
+}
+
+double
+tp_test_corner_stats_rms (const CornerStats *s)
+{
+  return sqrt (s->sum_sq / MAX (s->n, 1));
+}
+
+double
+tp_test_corner_stats_mean (const CornerStats *s, int axis)
+{
+  return s->sum[axis] / MAX (s->n, 1);
+}
+
+double
+tp_test_corner_stats_radial (const CornerStats *s)
+{
+  return s->sum_radial / MAX (s->n, 1);
+}
+
+void
+tp_test_corner_stats_print (const char *what, const CornerStats *s)
+{
+  /* cmocka's print_message is a macro over printf */
+  printf ("%s: %d corners, max %.4f px, RMS %.4f px, mean (%+.4f, %+.4f) px, mean radial "
+      "%+.4f px\n", what, s->n, s->max, tp_test_corner_stats_rms (s),
+      tp_test_corner_stats_mean (s, 0), tp_test_corner_stats_mean (s, 1),
+      tp_test_corner_stats_radial (s));
 }

@@ -11,3 +11,27 @@ char *tp_test_tmpdir (void);
 
 /* Recursively removes @dir (a directory made by tp_test_tmpdir). */
 void tp_test_rmtree (const char *dir);
+
+/* Errors of detected or refined corners against the projected truth. Plain value type. */
+typedef struct {
+  double max;             /* largest error, px */
+  double sum_sq;          /* sum of squared errors, px² */
+  double sum[2];          /* sum of the error vectors, px */
+  double sum_radial;      /* sum of the errors along centre -> corner (tag scale), px */
+  int n;                  /* corners added */
+} CornerStats;
+
+/* Adds the four corners @got (px) of one tag against @want (px, the truth). */
+void tp_test_corner_stats_add (CornerStats *s, const double got[4][2], const double want[4][2]);
+
+/* RMS of the corner error distances, px. */
+double tp_test_corner_stats_rms (const CornerStats *s);
+
+/* Mean error vector component @axis (0 = u, 1 = v), px. */
+double tp_test_corner_stats_mean (const CornerStats *s, int axis);
+
+/* Mean error along centre -> corner (positive: the quad came out too big), px. */
+double tp_test_corner_stats_radial (const CornerStats *s);
+
+/* Prints "@what: N corners, max, RMS, mean, mean radial" with cmocka's print_message. */
+void tp_test_corner_stats_print (const char *what, const CornerStats *s);
