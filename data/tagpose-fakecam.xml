@@ -13,6 +13,7 @@
        0x128 PixelFormat                                           PFNC code
        0x138 frame period                                          µs
        0x300 TriggerMode, 0x304 TriggerSource, 0x30c TriggerSoftware
+       0x400 TagposeFramesSent (frames sent this acquisition, read-only)
      Only what the simulation honours is described: Mono8, no binning, no auto features, a
      software trigger only. -->
 <RegisterDescription
@@ -251,6 +252,7 @@
 		<pFeature>TriggerSource</pFeature>
 		<pFeature>TriggerSoftware</pFeature>
 		<pFeature>ExposureTime</pFeature>
+		<pFeature>TagposeFramesSent</pFeature>
 	</Category>
 
 	<Enumeration Name="AcquisitionMode" NameSpace="Standard">
@@ -292,7 +294,7 @@
 	<Float Name="AcquisitionFrameRate" NameSpace="Standard">
 		<ToolTip>Frame rate in free-running mode, Hz.</ToolTip>
 		<pValue>AcquisitionFrameRateConverter</pValue>
-		<Min>0.1</Min>
+		<Min>0.01</Min>
 		<Max>120</Max>
 		<Unit>Hz</Unit>
 	</Float>
@@ -307,13 +309,29 @@
 	<Integer Name="FramePeriod" NameSpace="Custom">
 		<pValue>FramePeriodReg</pValue>
 		<Min>8333</Min>
-		<Max>10000000</Max>
+		<Max>100000000</Max>
 	</Integer>
 
 	<IntReg Name="FramePeriodReg" NameSpace="Custom">
 		<Address>0x138</Address>
 		<Length>4</Length>
 		<AccessMode>RW</AccessMode>
+		<pPort>Device</pPort>
+		<Sign>Unsigned</Sign>
+		<Endianess>BigEndian</Endianess>
+	</IntReg>
+
+	<!-- Frames the camera has sent in the current acquisition: what a test reads to know that
+	     no frame went out between two software triggers, without waiting on a clock. -->
+	<Integer Name="TagposeFramesSent" NameSpace="Custom">
+		<ToolTip>Frames sent in the current (or the last) acquisition.</ToolTip>
+		<pValue>TagposeFramesSentReg</pValue>
+	</Integer>
+
+	<IntReg Name="TagposeFramesSentReg" NameSpace="Custom">
+		<Address>0x400</Address>
+		<Length>4</Length>
+		<AccessMode>RO</AccessMode>
 		<pPort>Device</pPort>
 		<Sign>Unsigned</Sign>
 		<Endianess>BigEndian</Endianess>

@@ -45,5 +45,6 @@ foreach name, uses_gst : unit_tests
   exe = executable(name, [name + '.c', 'tp-test-util.c'],
     include_directories : include_directories('.'),
     dependencies : deps)
-  test(name, exe, env : test_env, timeout : 300)
+  # A hang guard like TP_TEST_HANG_GUARD_S, not a speed limit.
+  test(name, exe, env : test_env, timeout : 1800)
 endforeach

@@ -514,7 +514,7 @@ test_camera_bad_file (void **state)
   gchar *debug = NULL;
 
   gst_element_set_state (pipe, GST_STATE_PLAYING);
-  GstMessage *msg = gst_bus_timed_pop_filtered (bus, 10 * GST_SECOND, GST_MESSAGE_ERROR);
+  GstMessage *msg = gst_bus_timed_pop_filtered (bus, TP_TEST_HANG_GUARD_S * GST_SECOND, GST_MESSAGE_ERROR);
   assert_non_null (msg);
   gst_message_parse_error (msg, &error, &debug);
   assert_non_null (strstr (error->message, "/nonexistent/lens.yml"));

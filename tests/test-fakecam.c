@@ -41,6 +41,10 @@
 #define MAX_RXY_DEG 0.03
 #define MAX_RZ_DEG 0.003
 
+/* Every wait in these tests is for an event (a line, a frame, a register, EOS); this bound only
+ * stops a hung test (tp-test-util.h). */
+#define HANG_GUARD_S TP_TEST_HANG_GUARD_S
+
 #define CAMERA_NAME "tagpose-fakecam-TEST"
 #define BASE_POSE "0.5,-0.3,72,3,-2,10"    /* mm, degrees: tilted, like test-pipeline's */
 
@@ -95,11 +99,21 @@ typedef struct {
   GString *out;          /* its standard output so far */
 } FakeCam;
 
-/* What a test leaves to its teardown, so that a failing test stops its camera and pipeline. */
+/* Frames that reach a fakesink. */
+typedef struct {
+  GMutex lock;
+  GCond grabbed;         /* signalled on every frame */
+  GPtrArray *frames;     /* GBytes, under @lock */
+} Grabbed;
+
+/* What a test leaves to its teardown, so that a failing test stops its camera and pipeline
+ * before what they write into is gone. */
 typedef struct {
   char *dir;             /* temporary directory */
   FakeCam fc;
   GstElement *pipe;
+  Grabbed grab;          /* frames of start_grabbing()'s fakesink */
+  ArvCamera *triggered;  /* aravissrc's camera while it waits for a trigger, owned */
   int saved_stderr;      /* >= 0 while stderr goes to a file */
 } Fixture;
 
@@ -127,7 +141,7 @@ fakecam_start (FakeCam *fc, const char *const *args)
   GPtrArray *argv = g_ptr_array_new_with_free_func (g_free);
   char **envp = g_environ_unsetenv (g_get_environ (), "ARV_DEBUG");
   GError *error = NULL;
-  gint64 deadline = g_get_monotonic_time () + 60 * G_USEC_PER_SEC;
+  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
 
   g_ptr_array_add (argv, tool_path ("tagpose-fakecam"));
   g_ptr_array_add (argv, g_strdup ("--serial=TEST"));
@@ -198,13 +212,12 @@ on_pose (GstElement *sink, const GstStructure *s, gpointer data)
     g_atomic_int_set (&st->done, 1);
 }
 
-/* Runs @pipe until EOS, which it sends once @done turns TRUE; fails on errors or after
- * @timeout_s. */
+/* Runs @pipe until EOS, which it sends once @done turns TRUE; fails on errors, or when hung. */
 static void
-run_pipeline (GstElement *pipe, gint *done, double timeout_s)
+run_pipeline (GstElement *pipe, gint *done)
 {
   GstBus *bus = gst_element_get_bus (pipe);
-  gint64 deadline = g_get_monotonic_time () + (gint64) (timeout_s * G_USEC_PER_SEC);
+  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
   gboolean eos_sent = FALSE;
 
   assert_int_not_equal (gst_element_set_state (pipe, GST_STATE_PLAYING),
@@ -227,7 +240,7 @@ run_pipeline (GstElement *pipe, gint *done, double timeout_s)
       eos_sent = TRUE;
     }
     if (g_get_monotonic_time () > deadline)
-      fail_msg ("pipeline did not finish in %g s", timeout_s);
+      fail_msg ("pipeline hung: no EOS in %d s", HANG_GUARD_S);
   }
   gst_object_unref (bus);
 }
@@ -331,11 +344,15 @@ score_rows (GArray *meas, GArray *truth)
 
 /* ---- Tests ---- */
 
+static void grabbed_init (Grabbed *g);
+static void grabbed_clear (Grabbed *g);
+
 static int
 setup (void **state)
 {
   Fixture *f = g_new0 (Fixture, 1);
 
+  grabbed_init (&f->grab);
   f->dir = tp_test_tmpdir ();
   f->saved_stderr = -1;
   *state = f;
@@ -370,6 +387,12 @@ restore_stderr (Fixture *f)
 static void
 stop_pipeline (Fixture *f)
 {
+  /* aravissrc 0.8.26 has no unlock(): stopping waits until its pending frame wait returns.
+   * Free running at 10 fps again (set_frame_rate turns the trigger off), that is at once. */
+  if (f->triggered != NULL) {
+    arv_camera_set_frame_rate (f->triggered, 10.0, NULL);
+    g_clear_object (&f->triggered);
+  }
   if (f->pipe == NULL)
     return;
   gst_element_set_state (f->pipe, GST_STATE_NULL);
@@ -383,6 +406,7 @@ teardown (void **state)
 
   restore_stderr (f);
   stop_pipeline (f);
+  grabbed_clear (&f->grab);
   if (f->fc.pid != 0)
     fakecam_terminate (&f->fc);
   if (f->fc.out != NULL)
@@ -423,7 +447,7 @@ test_pipeline_accuracy (void **state)
   f->pipe = measuring_pipeline (
       "video/x-raw,format=GRAY8,width=2448,height=2048,framerate=5/2", "", csv);
   connect_rows (f->pipe, &st);
-  run_pipeline (f->pipe, &st.done, 120.0);
+  run_pipeline (f->pipe, &st.done);
   assert_int_equal (frames_missing (f->pipe), 0);
   stop_pipeline (f);
   g_free (fakecam_stop (&f->fc));
@@ -519,7 +543,7 @@ test_packet_loss (void **state)
       csv);
   connect_rows (f->pipe, &st);
   redirect_stderr (f, log_path);
-  run_pipeline (f->pipe, &st.done, 120.0);
+  run_pipeline (f->pipe, &st.done);
   missing = frames_missing (f->pipe);
   stop_pipeline (f);   /* the stream prints its statistics when it goes */
   restore_stderr (f);
@@ -570,12 +594,6 @@ test_packet_loss (void **state)
   g_free (truth);
 }
 
-/* Frames that reach a fakesink. */
-typedef struct {
-  GMutex lock;
-  GPtrArray *frames;     /* GBytes */
-} Grabbed;
-
 static void
 on_handoff (GstElement *sink, GstBuffer *buffer, GstPad *pad, gpointer data)
 {
@@ -586,6 +604,7 @@ on_handoff (GstElement *sink, GstBuffer *buffer, GstPad *pad, gpointer data)
     return;
   g_mutex_lock (&g->lock);
   g_ptr_array_add (g->frames, g_bytes_new (map.data, map.size));
+  g_cond_broadcast (&g->grabbed);
   g_mutex_unlock (&g->lock);
   gst_buffer_unmap (buffer, &map);
 }
@@ -600,20 +619,25 @@ n_grabbed (Grabbed *g)
   return n;
 }
 
-/* Waits up to @timeout_s for @n frames. */
+/* Waits for the @n-th frame; FALSE only when none came within the hang guard. */
 static gboolean
-wait_frames (Grabbed *g, guint n, double timeout_s)
+wait_frames (Grabbed *g, guint n)
 {
-  gint64 deadline = g_get_monotonic_time () + (gint64) (timeout_s * G_USEC_PER_SEC);
-  while (n_grabbed (g) < n && g_get_monotonic_time () < deadline)
-    g_usleep (10000);
-  return n_grabbed (g) >= n;
+  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
+  gboolean arrived;
+
+  g_mutex_lock (&g->lock);
+  while (g->frames->len < n && g_cond_wait_until (&g->grabbed, &g->lock, deadline))
+    ;
+  arrived = g->frames->len >= n;
+  g_mutex_unlock (&g->lock);
+  return arrived;
 }
 
-/* aravissrc (name "src") with @src_props and @caps into a fakesink whose frames land in @g;
- * playing. */
+/* aravissrc (name "src") with @src_props and @caps into a fakesink whose frames land in
+ * @f->grab; playing. */
 static void
-start_grabbing (Fixture *f, const char *src_props, const char *caps, Grabbed *g)
+start_grabbing (Fixture *f, const char *src_props, const char *caps)
 {
   char *desc = g_strdup_printf ("aravissrc name=src camera-name=" CAMERA_NAME " %s ! %s "
       "! fakesink name=grab signal-handoffs=true sync=false", src_props, caps);
@@ -624,7 +648,7 @@ start_grabbing (Fixture *f, const char *src_props, const char *caps, Grabbed *g)
   g_assert_no_error (error);
   g_free (desc);
   sink = gst_bin_get_by_name (GST_BIN (f->pipe), "grab");
-  g_signal_connect (sink, "handoff", G_CALLBACK (on_handoff), g);
+  g_signal_connect (sink, "handoff", G_CALLBACK (on_handoff), &f->grab);
   gst_object_unref (sink);
   assert_int_not_equal (gst_element_set_state (f->pipe, GST_STATE_PLAYING),
       GST_STATE_CHANGE_FAILURE);
@@ -634,6 +658,7 @@ static void
 grabbed_init (Grabbed *g)
 {
   g_mutex_init (&g->lock);
+  g_cond_init (&g->grabbed);
   g->frames = g_ptr_array_new_with_free_func ((GDestroyNotify) g_bytes_unref);
 }
 
@@ -641,6 +666,7 @@ static void
 grabbed_clear (Grabbed *g)
 {
   g_ptr_array_unref (g->frames);
+  g_cond_clear (&g->grabbed);
   g_mutex_clear (&g->lock);
 }
 
@@ -660,20 +686,19 @@ test_region_exposure_gain (void **state)
   TpCamera cam;
   TpLut *lut;
   TpPose pose;
-  Grabbed g;
+  Grabbed *g = &f->grab;
   guint8 *expected;
   const guint8 *got;
   gsize size;
 
   skip_without_netns ();
-  grabbed_init (&g);
   fakecam_start (&f->fc, args);
   start_grabbing (f, "offset-x=1000 offset-y=700 exposure=5000 gain=3",
-      "video/x-raw,format=GRAY8,width=640,height=480", &g);
-  assert_true (wait_frames (&g, 2, 30.0));
+      "video/x-raw,format=GRAY8,width=640,height=480");
+  assert_true (wait_frames (g, 2));
   stop_pipeline (f);
   g_free (fakecam_stop (&f->fc));
-  got = g_bytes_get_data (g_ptr_array_index (g.frames, 1), &size);
+  got = g_bytes_get_data (g_ptr_array_index (g->frames, 1), &size);
   assert_int_equal (size, W * H);
 
   lut = tp_lut_load (lut_path, &error);
@@ -692,60 +717,80 @@ test_region_exposure_gain (void **state)
   assert_true (tp_render (lut, &cam, &pose, &params, expected, W, &error));
   assert_memory_equal (got, expected, W * H);
 
-  grabbed_clear (&g);
   g_free (expected);
   tp_lut_free (lut);
   g_free (lut_path);
   g_free (cam_path);
 }
 
+/* A 32-bit register of the camera, read over GVCP. */
+static guint32
+camera_register (ArvCamera *camera, guint64 address)
+{
+  GError *error = NULL;
+  guint32 value = 0;
+
+  arv_device_read_register (arv_camera_get_device (camera), address, &value, &error);
+  g_assert_no_error (error);
+  return value;
+}
+
+#define REG_ACQUISITION 0x124        /* 1 while acquiring (data/tagpose-fakecam.xml) */
+#define REG_TRIGGER_SOFTWARE 0x30c   /* 1 from TriggerSoftware until the camera takes it */
+#define REG_FRAMES_SENT 0x400        /* TagposeFramesSent: frames sent this acquisition */
+
 /* TriggerMode=On through aravissrc's features: one frame per TriggerSoftware, none in
- * between. */
+ * between, and each frame sent because of its trigger. All of it is what the camera reports,
+ * so no step waits on a clock and a slow machine can delay the test but not fail it: its count
+ * of the frames sent equals the triggers given when each frame arrives and before the next
+ * trigger, and its TriggerSoftware register is back at 0 when the frame arrives (the camera
+ * clears it when it takes the trigger, just before it sends; a free-running camera never
+ * does). framerate=1/60 in the caps sets aravissrc's frame timeout to three periods (3 min);
+ * AcquisitionFrameRate=120 in the features (applied after the caps) makes a camera that sends
+ * untriggered frames send them often. */
 static void
 test_software_trigger (void **state)
 {
   Fixture *f = *state;
   const char *args[] = { "--pose=" BASE_POSE, NULL };
   GError *error = NULL;
-  ArvCamera *camera = NULL;
+  ArvCamera *camera;
   GstElement *src;
-  Grabbed g;
-  guint32 acquiring = 0;
-  gint64 deadline = g_get_monotonic_time () + 10 * G_USEC_PER_SEC;
+  Grabbed *g = &f->grab;
+  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
   char *out;
 
   skip_without_netns ();
-  grabbed_init (&g);
   fakecam_start (&f->fc, args);
-  start_grabbing (f, "features=\"TriggerMode=On TriggerSource=Software\"",
-      "video/x-raw,format=GRAY8,width=256,height=256", &g);
+  start_grabbing (f,
+      "features=\"AcquisitionFrameRate=120 TriggerMode=On TriggerSource=Software\"",
+      "video/x-raw,format=GRAY8,width=256,height=256,framerate=1/60");
   src = gst_bin_get_by_name (GST_BIN (f->pipe), "src");
-  g_object_get (src, "camera", &camera, NULL);
+  g_object_get (src, "camera", &f->triggered, NULL);
   gst_object_unref (src);
+  camera = f->triggered;
   assert_non_null (camera);
-  /* Until aravissrc has started the acquisition (register 0x124 of the camera's XML). */
-  while (acquiring == 0 && g_get_monotonic_time () < deadline) {
+  /* Until aravissrc has started the acquisition: a trigger before it would be lost. */
+  while (camera_register (camera, REG_ACQUISITION) == 0) {
+    if (g_get_monotonic_time () > deadline)
+      fail_msg ("aravissrc did not start the acquisition in %d s", HANG_GUARD_S);
     g_usleep (20000);
-    arv_device_read_register (arv_camera_get_device (camera), 0x124, &acquiring, NULL);
   }
-  assert_int_equal (acquiring, 1);
 
-  /* Free running at 10 fps would send 4 frames in each 0.4 s pause. (aravissrc gives up
-   * after 2 s without a frame: no longer pauses.) */
-  assert_int_equal (n_grabbed (&g), 0);
   for (guint n = 1; n <= 3; n++) {
+    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), n - 1);
+    assert_int_equal (n_grabbed (g), n - 1);
     arv_camera_software_trigger (camera, &error);
     g_assert_no_error (error);
-    assert_true (wait_frames (&g, n, 1.5));
-    g_usleep (400000);
-    assert_int_equal (n_grabbed (&g), n);
+    if (!wait_frames (g, n))
+      fail_msg ("no frame %u in %d s after its trigger", n, HANG_GUARD_S);
+    assert_int_equal (camera_register (camera, REG_TRIGGER_SOFTWARE), 0);
+    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), n);
   }
-  g_object_unref (camera);
   stop_pipeline (f);
   out = fakecam_stop (&f->fc);
-  assert_non_null (strstr (out, ": 3 frames sent"));
+  assert_non_null (strstr (out, "frames sent"));
   g_free (out);
-  grabbed_clear (&g);
 }
 
 /* Runs tagpose-fakecam with @args to completion; returns its exit status, stderr in *@err. */

@@ -667,7 +667,7 @@ static void
 finish_pipeline (GstElement *pipeline)
 {
   GstBus *bus = gst_element_get_bus (pipeline);
-  GstMessage *msg = gst_bus_timed_pop_filtered (bus, 300 * GST_SECOND,
+  GstMessage *msg = gst_bus_timed_pop_filtered (bus, TP_TEST_HANG_GUARD_S * GST_SECOND,
       GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
   GError *error = NULL;
 

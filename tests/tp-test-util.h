@@ -3,6 +3,11 @@
 
 #include <glib.h>
 
+/* The bound on every wait for an event in the tests (EOS, an error message, a frame): it only
+ * stops a hung test, far above any real delay on a loaded machine or under the sanitizers.
+ * Seconds. No test passes or fails by how fast the machine is. */
+#define TP_TEST_HANG_GUARD_S 600
+
 /* Absolute path of a file in data/ (TAGPOSE_DATA_DIR). g_free() the result. */
 char *tp_test_data_path (const char *name);
 

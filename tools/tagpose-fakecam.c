@@ -43,6 +43,7 @@
 #define MANUFACTURER_INFO_SIZE 48
 #define REG_GAIN_CENTI_DB ARV_FAKE_CAMERA_REGISTER_GAIN_RAW
 #define REG_FRAME_PERIOD_US ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US
+#define REG_FRAMES_SENT 0x400         /* TagposeFramesSent in data/tagpose-fakecam.xml */
 
 #define GIGE_MAX_BLOCK_ID 65535       /* 16-bit block ids, 0 is invalid */
 
@@ -466,6 +467,8 @@ fill_frame (ArvBuffer *buffer, void *data, guint32 exposure_time_us, guint32 gai
   else
     waited = 0;   /* the XML offers Mono8 only */
   fc->stats.n_sent++;
+  /* Counted before the frame goes out, so a client that has a frame reads at least its count. */
+  arv_fake_camera_write_register (fc->camera, REG_FRAMES_SENT, (guint32) fc->stats.n_sent);
   if (waited > 0) {
     fc->stats.n_late++;
     fc->stats.wait_us += waited;
@@ -551,8 +554,8 @@ check_options (GError **error)
         "'%s' is not loopback: tagpose-fakecam serves 127.0.0.0/8 ('lo') only", opt_interface);
   if (opt_serial[0] == '\0' || strlen (opt_serial) >= 16)
     return tp_tool_bad_option (error, "--serial", "needs 1 to 15 characters (got '%s')", opt_serial);
-  if (!(opt_frame_rate >= 0.1 && opt_frame_rate <= 120.0))
-    return tp_tool_bad_option (error, "--frame-rate", "must be in 0.1 .. 120 Hz (got %g)",
+  if (!(opt_frame_rate >= 0.01 && opt_frame_rate <= 120.0))
+    return tp_tool_bad_option (error, "--frame-rate", "must be in 0.01 .. 120 Hz (got %g)",
         opt_frame_rate);
   if (!(opt_reference_exposure >= 10.0 && opt_reference_exposure <= 1e6))
     return tp_tool_bad_option (error, "--reference-exposure", "must be in 10 .. 1000000 us (got %g)",
