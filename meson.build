@@ -23,11 +23,18 @@ glib_dep = dependency('glib-2.0', version : '>= 2.74')
 gobject_dep = dependency('gobject-2.0')
 apriltag_dep = dependency('apriltag', version : '>= 3.1')
 opencv_dep = dependency('opencv4', version : '>= 4.5')
-png_dep = dependency('libpng')
-cairo_dep = dependency('cairo')
+# Optional features (meson_options.txt): the core and the plugin need none of these.
+png_dep = dependency('libpng', required : get_option('simulation'))
+if get_option('drawings').disabled() and get_option('evaluation').disabled()
+  cairo_dep = dependency('', required : false)
+else
+  cairo_dep = dependency('cairo',
+    required : get_option('drawings').enabled() or get_option('evaluation').enabled())
+endif
 # Debian ships Ceres with a CMake package only.
-ceres_dep = dependency('Ceres', method : 'cmake', modules : ['Ceres::ceres'])
-aravis_dep = dependency('aravis-0.8', version : '>= 0.8.20')
+ceres_dep = dependency('Ceres', method : 'cmake', modules : ['Ceres::ceres'],
+  required : get_option('calibration'))
+aravis_dep = dependency('aravis-0.8', version : '>= 0.8.20', required : get_option('fakecam'))
 threads_dep = dependency('threads')
 
 gst_dep = dependency('gstreamer-1.0', version : '>= 1.20')

@@ -208,7 +208,7 @@ post_load_error (GstTagposePnp * self, const gchar * name, const gchar * path,
 {
   GstResourceError code = GST_RESOURCE_ERROR_SETTINGS;
 
-  if (g_error_matches (err, TP_ERROR, TP_ERROR_IO))
+  if (g_error_matches (err, TAGPOSE_ERROR, TAGPOSE_ERROR_IO))
     code = g_file_test (path, G_FILE_TEST_EXISTS) ? GST_RESOURCE_ERROR_OPEN_READ :
         GST_RESOURCE_ERROR_NOT_FOUND;
 

@@ -19,5 +19,6 @@ gsttagpose = shared_module('gsttagpose', plugin_sources,
   c_args : ['-DPACKAGE="tagpose"', '-DVERSION="@0@"'.format(meson.project_version()),
             '-DGST_PACKAGE_NAME="tagpose"', '-DGST_PACKAGE_ORIGIN="https://example.invalid/tagpose"'],
   dependencies : [tagpose_meta_dep, gst_base_dep],
+  gnu_symbol_visibility : 'hidden',
   install : true,
   install_dir : plugins_install_dir)

@@ -20,11 +20,11 @@
 #include <apriltag/tagStandard41h12.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-arraydoc.h"
-#include "tagpose/tp-detect.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-lut.h"
-#include "tagpose/tp-render.h"
+#include <tagpose/tagpose-sim.h>
+#include <tagpose/tp-arraydoc.h>
+#include <tagpose/tp-detect.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-lut.h>
 
 #define H811_NAME "H-811 9x9 tag36h11 (Schempp & Schulz 2022)"
 #define MODULE_PX 5.0              /* raster resolution in the tests: px per module */
@@ -483,7 +483,7 @@ test_labels (void **state)
   tp_lut_free (lut);
   lut = grid ("tag36h11", 2, 2, 2.4, 0.6, 0);
   assert_false (tp_arraydoc_layout (lut, &options, &L, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   assert_non_null (strstr (error->message, "label"));
   g_clear_error (&error);
   options.label_height = 0.5;
@@ -776,16 +776,16 @@ test_write (void **state)
   assert_false (tp_arraydoc_format_supported (NULL));
   assert_true (tp_arraydoc_format_supported ("x.Svg"));
   assert_false (tp_arraydoc_write (lut, txt, NULL, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   assert_non_null (strstr (error->message, txt));
   g_clear_error (&error);
   assert_false (tp_arraydoc_write (lut, bare, NULL, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_false (g_file_test (txt, G_FILE_TEST_EXISTS));
   for (guint i = 0; i < G_N_ELEMENTS (unwritable); i++) {
     assert_false (tp_arraydoc_write (lut, unwritable[i], NULL, &error));
-    assert_int_equal (error->code, TP_ERROR_IO);
+    assert_int_equal (error->code, TAGPOSE_ERROR_IO);
     assert_non_null (strstr (error->message, unwritable[i]));
     g_clear_error (&error);
   }
@@ -830,32 +830,32 @@ test_bad_input (void **state)
   int w, h;
 
   tp_arraydoc_options_init (&options);
-  assert_layout_fails (NULL, &options, TP_ERROR_INVALID_ARG, "LUT");
+  assert_layout_fails (NULL, &options, TAGPOSE_ERROR_INVALID_ARG, "LUT");
   empty = tp_lut_new ("tag36h11", "mm", &error);
-  assert_layout_fails (empty, &options, TP_ERROR_NOT_FOUND, "no tags");
+  assert_layout_fails (empty, &options, TAGPOSE_ERROR_NOT_FOUND, "no tags");
   g_free (empty->family);
   empty->family = g_strdup ("tag99h1");
   tp_pose_identity (&pose);
   assert_true (tp_lut_add_tag (empty, 0, 1.0, &pose, 1.0, &error));
-  assert_layout_fails (empty, &options, TP_ERROR_NOT_FOUND, "tag99h1");
+  assert_layout_fails (empty, &options, TAGPOSE_ERROR_NOT_FOUND, "tag99h1");
   tp_lut_free (empty);
 
   /* tag16h5 has 30 codes. */
   bad = grid ("tag16h5", 6, 6, 2.0, 1.0, 0);
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "30 is not in family tag16h5");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "30 is not in family tag16h5");
   tp_lut_free (bad);
 
   /* Neighbours' black squares closer than the white ring (1 module = 0.3 mm) of tag36h11, and
    * reversed-border squares that overlap at all. */
   bad = grid ("tag36h11", 2, 2, 2.4, 0.29, 0);
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "overlap");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "overlap");
   tp_lut_free (bad);
   bad = grid ("tag36h11", 2, 2, 2.4, 0.3, 0);
   assert_true (tp_arraydoc_layout (bad, &options, &layout, &error));
   g_assert_no_error (error);
   tp_lut_free (bad);
   bad = grid ("tagStandard41h12", 1, 2, 2.5, 1.99, 0);
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "overlap");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "overlap");
   tp_lut_free (bad);
   /* A tag turned by 45° next to a straight one: their bounding boxes overlap, their squares
    * do not; moved closer, its white ring holds the other's black corner. */
@@ -866,7 +866,7 @@ test_bad_input (void **state)
     tp_pose_from_xyz_euler_deg (close ? 2.6 : 3.3, close ? 0.0 : 3.3, 0, 0, 0, 0, &pose);
     assert_true (tp_lut_add_tag (bad, 2, 2.4, &pose, 1.0, &error));
     if (close)
-      assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "tags 1 and 2 overlap");
+      assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "tags 1 and 2 overlap");
     else
       assert_true (tp_arraydoc_layout (bad, &options, &layout, &error));
     g_assert_no_error (error);
@@ -877,30 +877,30 @@ test_bad_input (void **state)
   bad = tp_lut_new ("tag36h11", "mm", &error);
   tp_pose_from_xyz_euler_deg (0, 0, 0, 1.2, 0, 0, &pose);
   assert_true (tp_lut_add_tag (bad, 3, 2.4, &pose, 1.0, &error));
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "tilted");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "tilted");
   tp_lut_free (bad);
   bad = tp_lut_new ("tag36h11", "mm", &error);
   tp_pose_from_xyz_euler_deg (0, 0, 0, 180, 0, 0, &pose);
   assert_true (tp_lut_add_tag (bad, 3, 2.4, &pose, 1.0, &error));
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "tilted 180");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "tilted 180");
   g_array_index (bad->tags, TpLutTag, 0).tag_in_array.t[0] = NAN;
-  assert_layout_fails (bad, &options, TP_ERROR_INVALID_ARG, "non-finite");
+  assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "non-finite");
   tp_lut_free (bad);
 
   for (guint i = 0; i < G_N_ELEMENTS (bad_lengths); i++) {
     tp_arraydoc_options_init (&options);
     options.margin = bad_lengths[i];
-    assert_layout_fails (lut, &options, TP_ERROR_INVALID_ARG, "margin");
+    assert_layout_fails (lut, &options, TAGPOSE_ERROR_INVALID_ARG, "margin");
     tp_arraydoc_options_init (&options);
     options.scale_bar = bad_lengths[i];
-    assert_layout_fails (lut, &options, TP_ERROR_INVALID_ARG, "scale bar");
+    assert_layout_fails (lut, &options, TAGPOSE_ERROR_INVALID_ARG, "scale bar");
     tp_arraydoc_options_init (&options);
     options.label_height = bad_lengths[i];
-    assert_layout_fails (lut, &options, TP_ERROR_INVALID_ARG, "label height");
+    assert_layout_fails (lut, &options, TAGPOSE_ERROR_INVALID_ARG, "label height");
   }
   tp_arraydoc_options_init (&options);
   options.scale_bar = 0.0;
-  assert_layout_fails (lut, &options, TP_ERROR_INVALID_ARG, "scale bar");
+  assert_layout_fails (lut, &options, TAGPOSE_ERROR_INVALID_ARG, "scale bar");
 
   /* Resolutions: none, not a number, more than cairo can hold. */
   tp_arraydoc_options_init (&options);
@@ -908,7 +908,7 @@ test_bad_input (void **state)
     const double bad_ppm[] = { 0.0, -5.0, NAN, INFINITY, 1000.0 };
     for (guint i = 0; i < G_N_ELEMENTS (bad_ppm); i++) {
       assert_null (tp_arraydoc_render_gray8 (lut, &options, bad_ppm[i], &w, &h, &error));
-      assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+      assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
       g_clear_error (&error);
     }
   }

@@ -16,10 +16,11 @@
 #include <string.h>
 #include <sys/wait.h>
 
-#include "tagpose/tagpose.h"
-#include "tagpose/tp-calib.h"
-#include "tagpose/tp-refine.h"
+#include <tagpose/tagpose.h>
+#include <tagpose/tp-calib.h>
+#include <tagpose/tp-refine.h>
 #include "tp-test-util.h"
+#include <tagpose/tagpose-sim.h>
 
 #define CAM_W 800
 #define CAM_H 640
@@ -46,7 +47,7 @@
   } while (0)
 
 #define assert_error(err, c) do { \
-    if ((err) == NULL || (err)->domain != TP_ERROR || (err)->code != (c)) \
+    if ((err) == NULL || (err)->domain != TAGPOSE_ERROR || (err)->code != (c)) \
       fail_msg ("expected error code %d, got %s", (int) (c), (err) ? (err)->message : "none"); \
     g_clear_error (&(err)); \
   } while (0)
@@ -406,13 +407,13 @@ test_distance (void **state)
 
   /* Bad arguments. */
   assert_false (tp_calib_distance (c, &o, &ref, 1, -1.0, PIXEL_MM, &b, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_false (tp_calib_distance (c, &o, &ref, 1, L, 0.0, &b, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_false (tp_calib_distance (c, &o, (int[]) { 99 }, 1, L, PIXEL_MM, &b, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_false (tp_calib_distance (c, &o, &ref, 0, L, PIXEL_MM, &b, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   tp_calib_free (c);
 }
 
@@ -637,51 +638,51 @@ test_bad_input (void **state)
   guint8 small[64 * 48] = { 0 };
 
   assert_null (tp_calib_new (NULL, CAM_W, CAM_H, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_null (tp_calib_new (f->lut, CAM_W, 0, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
 
   c = tp_calib_new (f->lut, 0, 0, &error);
   assert_non_null (c);
   assert_int_equal (tp_calib_add_view (c, "v", &stranger, 1, &error), -1);
-  assert_error (error, TP_ERROR_INVALID_ARG);   /* size unknown yet */
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);   /* size unknown yet */
   assert_int_equal (tp_calib_add_image (c, f->det, TRUE, "/nonexistent/x.png", &error), -1);
-  assert_error (error, TP_ERROR_IO);
+  assert_error (error, TAGPOSE_ERROR_IO);
   tp_calib_free (c);
 
   c = tp_calib_new (f->lut, CAM_W, CAM_H, &error);
   assert_int_equal (tp_calib_add_view (c, "stranger", &stranger, 1, &error), -1);
-  assert_error (error, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR_NOT_FOUND);
   assert_true (tp_write_png_gray8 (png, small, 64, 48, 64, &error));
   assert_int_equal (tp_calib_add_image (c, f->det, FALSE, png, &error), -1);
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_int_equal (tp_calib_n_views (c), 0);
 
   tp_calib_options_init (&o);
   assert_false (tp_calib_camera (c, &o, &error));
-  assert_error (error, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR_NOT_FOUND);
   assert_null (tp_calib_get_camera (c));
   assert_true (isnan (tp_calib_rms_px (c)));
   assert_false (tp_calib_array (c, &o, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   assert_false (tp_calib_distance (c, &o, (int[]) { 0 }, 1, 100, PIXEL_MM, NULL, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   truth_camera (&cam, CENTRE_X, CENTRE_Y);
   cam.width = 640;
   assert_false (tp_calib_set_camera (c, &cam, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
 
   o.fix_focal = TRUE;   /* without fx */
   assert_false (tp_calib_camera (c, &o, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   tp_calib_options_init (&o);
   o.loss_scale_px = 0;
   assert_false (tp_calib_camera (c, &o, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   tp_calib_options_init (&o);
   o.reject_factor = 0.5;
   assert_false (tp_calib_camera (c, &o, &error));
-  assert_error (error, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR_INVALID_ARG);
   tp_calib_free (c);
 
   assert_true (tp_dist_model_from_name ("rational", &m) && m == TP_DIST_RATIONAL);

@@ -12,8 +12,8 @@
 #include <glib/gstdio.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-camera.h"
-#include "tagpose/tp-error.h"
+#include <tagpose/tp-camera.h>
+#include <tagpose/tp-error.h>
 
 /* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
 #define assert_near(a, b, tol) do {                                               \
@@ -306,13 +306,13 @@ test_save_errors (void **state)
 
   init_distorted (&cam, 5);
   assert_false (tp_camera_save (&cam, bad_ext, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   assert_non_null (strstr (error->message, bad_ext));
   g_clear_error (&error);
   assert_false (g_file_test (bad_ext, G_FILE_TEST_EXISTS));
 
   assert_false (tp_camera_save (&cam, no_dir, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_true (g_str_has_prefix (error->message, no_dir));
   assert_non_null (strstr (error->message, g_strerror (ENOENT)));
   g_clear_error (&error);
@@ -437,7 +437,7 @@ test_load_errors (void **state)
     before = cam;
     if (tp_camera_load (path, &cam, &error))
       fail_msg ("%s loaded", cases[i].name);
-    assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_PARSE));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE));
     if (!g_str_has_prefix (error->message, expected))
       fail_msg ("%s: got '%s', want '%s...'", cases[i].name, error->message, expected);
     assert_memory_equal (&cam, &before, sizeof (cam));
@@ -458,13 +458,13 @@ test_load_missing_file (void **state)
   TpCamera cam;
 
   assert_false (tp_camera_load (path, &cam, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_non_null (strstr (error->message, path));
   assert_non_null (strstr (error->message, g_strerror (ENOENT)));
   g_clear_error (&error);
 
   assert_false (tp_camera_load (dir, &cam, &error));   /* a directory */
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_non_null (strstr (error->message, dir));
   g_clear_error (&error);
 

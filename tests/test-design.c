@@ -9,8 +9,8 @@
 #include <string.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-design.h"
-#include "tagpose/tp-error.h"
+#include <tagpose/tp-design.h>
+#include <tagpose/tp-error.h>
 
 /* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
 #define assert_near(a, b, tol) do {                                               \
@@ -221,7 +221,7 @@ expect_invalid (const TpDesignParams *p, const char *needle)
   GError *error = NULL;
   assert_false (tp_design_compute (p, &d, &error));
   assert_non_null (error);
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   if (strstr (error->message, needle) == NULL)
     fail_msg ("message '%s' does not name '%s'", error->message, needle);
   g_error_free (error);
@@ -288,7 +288,7 @@ test_new_array (void **state)
   p.n_x = 5;
   compute_ok (&p, &d);
   assert_null (tp_design_new_array (&d, -1.0, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   g_clear_error (&error);
 }
 
@@ -777,13 +777,13 @@ test_sweep_bad (void **state)
       default: s.travel_mm[1] = 10.0; s.step_mm = 1e-6; break;
     }
     assert_false (tp_design_sweep (&cam, lut, d.distance_mm, &s, &r, &error));
-    assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
     if (strstr (error->message, cases[i].field) == NULL)
       fail_msg ("case %u: '%s' does not name '%s'", i, error->message, cases[i].field);
     g_clear_error (&error);
   }
   assert_false (tp_design_sweep (&cam, lut, 0.0, &good, &r, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   g_clear_error (&error);
   tp_lut_free (lut);
 }

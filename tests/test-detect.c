@@ -11,8 +11,9 @@
 #include <apriltag/apriltag.h>
 #include <apriltag/tag36h11.h>
 
-#include "tagpose/tagpose.h"
+#include <tagpose/tagpose.h>
 #include "tp-test-util.h"
+#include <tagpose/tagpose-sim.h>
 
 /* A small camera looking at 10 mm tags from 100 mm: tags ~60 px wide. */
 #define IMG_W 320
@@ -454,7 +455,7 @@ test_family_switch (void **state)
   p.family = "tag99h1";
   p.quad_decimate = 3;
   assert_false (tp_detector_set_params (det, &p, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   assert_non_null (strstr (error->message, "tag99h1"));
   g_clear_error (&error);
   assert_string_equal (tp_detector_get_params (det)->family, "tag25h9");
@@ -519,13 +520,13 @@ test_bad_params (void **state)
       case 6: p.border_px = bad[i].value; break;
     }
     assert_null (tp_detector_new (&p, &error));
-    assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+    assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
     g_clear_error (&error);
   }
   tp_detector_params_init (&p);
   p.family = NULL;
   assert_null (tp_detector_new (&p, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
 }
 
@@ -554,7 +555,7 @@ test_bad_image (void **state)
     g_array_append_val (out, junk);
     assert_false (tp_detector_detect (det, bad[i].data, bad[i].w, bad[i].h, bad[i].stride, out,
             &n_dropped, &error));
-    assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+    assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
     g_clear_error (&error);
     assert_int_equal (out->len, 0);
     assert_int_equal (n_dropped, 0);

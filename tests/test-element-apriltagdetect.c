@@ -14,6 +14,7 @@
 #include <apriltag/tag36h11.h>
 
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 
 #include "tagpose-meta.h"
 #include "tp-test-util.h"

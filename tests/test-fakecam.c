@@ -31,7 +31,7 @@
 #include <arv.h>
 #include <gst/gst.h>
 #include <tagpose/tagpose.h>
-#include <tagpose/tp-trajectory.h>
+#include <tagpose/tagpose-sim.h>
 
 #include "tp-test-util.h"
 

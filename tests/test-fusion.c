@@ -9,7 +9,7 @@
 #include <string.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-fusion.h"
+#include <tagpose/tp-fusion.h>
 
 #define SIGMA_MM 1e-3    /* per-tag translation noise, mm */
 #define SIGMA_RAD 2e-5   /* per-tag rotation noise per axis, rad */

@@ -12,8 +12,8 @@
 #include <glib/gstdio.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-lut.h"
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-lut.h>
 
 /* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
 #define assert_near(a, b, tol) do {                                               \
@@ -171,7 +171,7 @@ test_grid_errors (void **state)
         bad[i].size, bad[i].gap, bad[i].first_id, &error);
     if (lut != NULL)
       fail_msg ("case %u accepted", i);
-    assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
     g_error_free (error);
   }
 }
@@ -182,12 +182,12 @@ test_new_errors (void **state)
   GError *error = NULL;
 
   assert_null (tp_lut_new ("tag36h9", "mm", &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   assert_non_null (strstr (error->message, "tag36h9"));
   assert_non_null (strstr (error->message, "tagStandard52h13"));
   g_clear_error (&error);
   assert_null (tp_lut_new ("tag36h11", "ft", &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   assert_non_null (strstr (error->message, "'ft'"));
   g_clear_error (&error);
   assert_null (tp_lut_new (NULL, "mm", &error));
@@ -230,7 +230,7 @@ test_add_tag (void **state)
   assert_near (t->weight, 0.5, 0);
 
   assert_false (tp_lut_add_tag (lut, 5, 2.0, &pose, 1, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_INVALID_ARG));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
   assert_non_null (strstr (error->message, "duplicate tag id 5"));
   g_clear_error (&error);
   assert_false (tp_lut_add_tag (lut, -2, 2.0, &pose, 1, &error));
@@ -407,7 +407,7 @@ test_add_tag_corners_degenerate (void **state)
     }
     if (ok)
       fail_msg ("%s accepted", bad[i].what);
-    assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_DEGENERATE));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE));
     if (strstr (error->message, bad[i].message) == NULL)
       fail_msg ("%s: '%s' lacks '%s'", bad[i].what, error->message, bad[i].message);
     g_clear_error (&error);
@@ -682,7 +682,7 @@ test_load_errors (void **state)
 
     if (lut != NULL)
       fail_msg ("case %u accepted", i);
-    assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_PARSE));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE));
     if (!g_str_has_prefix (error->message, expected))
       fail_msg ("case %u: got '%s', want '%s...'", i, error->message, expected);
     g_error_free (error);
@@ -704,19 +704,19 @@ test_load_save_io_errors (void **state)
   TpLut *lut;
 
   assert_null (tp_lut_load (missing, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_non_null (strstr (error->message, missing));
   assert_non_null (strstr (error->message, g_strerror (ENOENT)));
   g_clear_error (&error);
 
   assert_null (tp_lut_load (dir, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_non_null (strstr (error->message, dir));
   g_clear_error (&error);
 
   lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 2.4, 0, 0, &error);
   assert_false (tp_lut_save (lut, in_missing_dir, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_true (g_str_has_prefix (error->message, in_missing_dir));
   g_clear_error (&error);
 

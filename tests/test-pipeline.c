@@ -17,6 +17,7 @@
 #include <math.h>
 #include <gst/gst.h>
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 #include <tagpose-meta.h>
 
 #include "tp-test-util.h"

@@ -9,9 +9,9 @@
 #include <string.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-plot.h"
-#include "tagpose/tp-render.h"
+#include <tagpose/tagpose-sim.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-plot.h>
 
 static void
 assert_ticks (double lo, double hi, int max_ticks, int count, double first, double step)
@@ -179,7 +179,7 @@ test_write_png (void **state)
   g_free (rgb);
 
   assert_false (tp_plot_write_png (bad, &params, series, 2, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_IO);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO);
   assert_non_null (strstr (error->message, bad));
   g_clear_error (&error);
 
@@ -202,17 +202,17 @@ test_bad_input (void **state)
   tp_plot_params_init (&params);
   two_lines (series);
   assert_null (tp_plot_render_rgb (&params, series, 0, NULL, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_null (tp_plot_render_rgb (&params, &empty, 1, NULL, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_null (tp_plot_render_rgb (&params, &no_data, 1, NULL, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   params.width = 100;
   assert_null (tp_plot_render_rgb (&params, series, 2, NULL, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 }
 

@@ -8,8 +8,10 @@
 #include <math.h>
 #include <string.h>
 
-#include "tagpose/tagpose.h"
+#include <tagpose/tagpose.h>
 #include "tp-test-util.h"
+#include "tp-pnp-cv.h"          /* the internal OpenCV bridge */
+#include <tagpose/tagpose-sim.h>
 
 /* The paper's camera and array (Schempp & Schulz 2022): 2448×2048 px, f = 13742.116 px,
  * 9×9 tag36h11 tags of 2.4 mm with 1.3 mm gaps, 73.14 mm from the camera at home. */
@@ -597,7 +599,7 @@ test_rotated_and_raised_tags (void **state)
         if (l == 1 && (s == TP_SOLVER_IPPE || s == TP_SOLVER_IPPE_SQUARE)) {
           /* IPPE needs coplanar points: OpenCV finds no solution. */
           assert_false (ok);
-          assert_error (error, TP_ERROR, TP_ERROR_DEGENERATE);
+          assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE);
           g_clear_error (&error);
           continue;
         }
@@ -694,11 +696,11 @@ test_bad_input (void **state)
   }
   for (int s = 0; s < TP_SOLVER_COUNT; s++) {
     assert_false (tp_pnp_solve_tag (s, &f->cam, tag, det.corners, &tp, &error));
-    assert_error (error, TP_ERROR, TP_ERROR_DEGENERATE);
+    assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE);
     assert_non_null (strstr (error->message, "tag 40"));
     g_clear_error (&error);
     assert_false (tp_pnp_solve_joint (s, &f->cam, f->lut, &params, &det, 1, &jp, NULL, &error));
-    assert_error (error, TP_ERROR, TP_ERROR_DEGENERATE);
+    assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE);
     g_clear_error (&error);
   }
   /* A self-crossing quadrilateral (corners 2 and 3 swapped) is degenerate too. */
@@ -708,35 +710,35 @@ test_bad_input (void **state)
   memcpy (det.corners[2], det.corners[3], sizeof tmp);
   memcpy (det.corners[3], tmp, sizeof tmp);
   assert_false (tp_pnp_solve_tag (TP_SOLVER_SQPNP, &f->cam, tag, det.corners, &tp, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_DEGENERATE);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE);
   g_clear_error (&error);
 
   /* No detection of a known tag, or none at all. */
   det.id = 999;
   assert_false (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &f->cam, f->lut, &params, &det, 1, &jp,
           NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
   assert_false (tp_pnp_solve_joint (TP_SOLVER_APRILTAG, &f->cam, f->lut, &params, NULL, 0, &jp,
           NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
 
   /* Bad settings. */
   det.id = 40;
   assert_false (tp_pnp_solve_tag (TP_SOLVER_COUNT, &f->cam, tag, det.corners, &tp, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   params.reject_factor = 0.5;
   assert_false (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &f->cam, f->lut, &params, &det, 1, &jp,
           NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   tp_joint_params_init (&params);
   params.max_rounds = 0;
   assert_false (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &f->cam, f->lut, &params, &det, 1, &jp,
           NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 
   /* The OpenCV bridge refuses what it cannot do, and turns OpenCV's exceptions into errors. */
@@ -746,13 +748,13 @@ test_bad_input (void **state)
   memcpy (uv, det.corners, sizeof uv);
   TpPose pose;
   assert_false (tp_pnp_cv_solve (TP_SOLVER_APRILTAG, f->cam.K, obj, uv, 4, &pose, NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_false (tp_pnp_cv_solve (TP_SOLVER_SQPNP, f->cam.K, obj, uv, 2, &pose, NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_DEGENERATE);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE);
   g_clear_error (&error);
   assert_false (tp_pnp_cv_solve (TP_SOLVER_EPNP, f->cam.K, obj, uv, 3, &pose, NULL, &error));
-  assert_error (error, TP_ERROR, TP_ERROR_FAILED);
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED);
   assert_non_null (strstr (error->message, "OpenCV"));
   g_clear_error (&error);
 

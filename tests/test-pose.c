@@ -9,7 +9,7 @@
 #include <string.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-pose.h"
+#include <tagpose/tp-pose.h>
 
 #define N_RANDOM 2000
 

@@ -9,8 +9,8 @@
 #include <string.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-posecsv.h"
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-posecsv.h>
 
 #define HEADER "frame,pts_ns,tags_used,tags_rejected,x,y,z,rx,ry,rz,qw,qx,qy,qz,rms_px"
 
@@ -227,7 +227,7 @@ expect_parse_error (const char *path, const char *text, const char *line, const 
   rows = tp_pose_csv_load (path, &error);
   assert_null (rows);
   assert_non_null (error);
-  if (!g_error_matches (error, TP_ERROR, TP_ERROR_PARSE) || !g_str_has_prefix (error->message, prefix)
+  if (!g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE) || !g_str_has_prefix (error->message, prefix)
       || strstr (error->message, what) == NULL)
     fail_msg ("unexpected error '%s' for:\n%s", error->message, text);
   g_error_free (error);
@@ -275,7 +275,7 @@ test_load_missing_file (void **state)
   GError *error = NULL;
   char *path = g_build_filename (f->dir, "absent.csv", NULL);
   assert_null (tp_pose_csv_load (path, &error));
-  assert_true (g_error_matches (error, TP_ERROR, TP_ERROR_IO));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO));
   assert_true (g_str_has_prefix (error->message, path));
   g_error_free (error);
   g_free (path);

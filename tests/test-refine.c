@@ -17,10 +17,10 @@
 #include <apriltag/tagStandard41h12.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-lut.h"
-#include "tagpose/tp-refine.h"
-#include "tagpose/tp-render.h"
+#include <tagpose/tagpose-sim.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-lut.h>
+#include <tagpose/tp-refine.h>
 
 #define HOME_Z_MM 73.145
 #define SEED_ERROR_PX 0.3         /* perturbed seeds: truth ± this, uniform per coordinate */
@@ -488,7 +488,7 @@ expect_refine_error (const guint8 *data, int width, int height, int stride,
   memcpy (work, corners, sizeof (work));
   assert_false (tp_refine_quad (data, width, height, stride, work, rp, NULL, &error));
   assert_non_null (error);
-  assert_true (error->domain == TP_ERROR);
+  assert_true (error->domain == TAGPOSE_ERROR);
   if (error->code != code)
     fail_msg ("expected code %d, got %d: %s", code, error->code, error->message);
   assert_memory_equal (work, corners, sizeof (work));
@@ -559,12 +559,12 @@ test_views_and_borders (void **state)
     cut[c][1] = truth[c][1] - y0;
   }
   expect_refine_error (sc.img + y0 * cam.width + x0, 130, 130, cam.width,
-      (const double (*)[2]) cut, &rp, TP_ERROR_DEGENERATE);
+      (const double (*)[2]) cut, &rp, TAGPOSE_ERROR_DEGENERATE);
   /* And the tag half outside the image. */
   for (int c = 0; c < 4; c++)
     cut[c][0] = truth[c][0] - xmin - 40.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) cut, &rp,
-      TP_ERROR_DEGENERATE);
+      TAGPOSE_ERROR_DEGENERATE);
 
   g_free (sc.img);
   tag36h11_destroy (family);
@@ -593,7 +593,7 @@ test_bad_input (void **state)
   flat = g_malloc ((gsize) cam.width * cam.height);
   memset (flat, 128, (gsize) cam.width * cam.height);
   expect_refine_error (flat, cam.width, cam.height, cam.width, (const double (*)[2]) truth, &rp,
-      TP_ERROR_DEGENERATE);
+      TAGPOSE_ERROR_DEGENERATE);
   tp_render_params_init (&dim);
   dim.black = 100.0;
   dim.white = 105.0;
@@ -603,7 +603,7 @@ test_bad_input (void **state)
   g_assert_no_error (error);
   assert_true (ok);
   expect_refine_error (flat, cam.width, cam.height, cam.width, (const double (*)[2]) truth, &rp,
-      TP_ERROR_DEGENERATE);
+      TAGPOSE_ERROR_DEGENERATE);
   /* ... which passes with a lower threshold: the refinement itself works at 5 DN. */
   bad = rp;
   bad.min_contrast = 2.0;
@@ -620,20 +620,20 @@ test_bad_input (void **state)
   quad[1][0] = 0.5 * (quad[0][0] + quad[2][0]);
   quad[1][1] = 0.5 * (quad[0][1] + quad[2][1]);
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &rp, TP_ERROR_DEGENERATE);
+      &rp, TAGPOSE_ERROR_DEGENERATE);
   memcpy (quad, truth, sizeof (quad));
   memcpy (quad[1], truth[2], sizeof (quad[1]));
   memcpy (quad[2], truth[1], sizeof (quad[2]));
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &rp, TP_ERROR_DEGENERATE);
+      &rp, TAGPOSE_ERROR_DEGENERATE);
   for (int c = 0; c < 4; c++)
     memcpy (quad[c], truth[0], sizeof (quad[c]));
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &rp, TP_ERROR_DEGENERATE);
+      &rp, TAGPOSE_ERROR_DEGENERATE);
   {
     const double tiny[4][2] = { { 300, 266 }, { 316, 266 }, { 316, 250 }, { 300, 250 } };
     expect_refine_error (sc.img, cam.width, cam.height, cam.width, tiny, &rp,
-        TP_ERROR_DEGENERATE);
+        TAGPOSE_ERROR_DEGENERATE);
   }
 
   /* A seed 6 px off: farther than the window reaches. */
@@ -641,42 +641,42 @@ test_bad_input (void **state)
   for (int c = 0; c < 4; c++)
     quad[c][0] += 6.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &rp, TP_ERROR_DEGENERATE);
+      &rp, TAGPOSE_ERROR_DEGENERATE);
 
   /* Bad arguments. */
   memcpy (quad, truth, sizeof (quad));
   expect_refine_error (NULL, cam.width, cam.height, cam.width, (const double (*)[2]) quad, &rp,
-      TP_ERROR_INVALID_ARG);
+      TAGPOSE_ERROR_INVALID_ARG);
   expect_refine_error (sc.img, cam.width, cam.height, cam.width - 1,
-      (const double (*)[2]) quad, &rp, TP_ERROR_INVALID_ARG);
+      (const double (*)[2]) quad, &rp, TAGPOSE_ERROR_INVALID_ARG);
   expect_refine_error (sc.img, 1, cam.height, cam.width, (const double (*)[2]) quad, &rp,
-      TP_ERROR_INVALID_ARG);
+      TAGPOSE_ERROR_INVALID_ARG);
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      NULL, TP_ERROR_INVALID_ARG);
+      NULL, TAGPOSE_ERROR_INVALID_ARG);
   quad[2][1] = NAN;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad, &rp,
-      TP_ERROR_INVALID_ARG);
+      TAGPOSE_ERROR_INVALID_ARG);
   memcpy (quad, truth, sizeof (quad));
   bad = rp;
   bad.width_at_border = 0.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &bad, TP_ERROR_INVALID_ARG);
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
   bad = rp;
   bad.max_passes = 0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &bad, TP_ERROR_INVALID_ARG);
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
   bad = rp;
   bad.sample_step_px = 0.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &bad, TP_ERROR_INVALID_ARG);
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
   bad = rp;
   bad.max_halfwidth_px = NAN;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &bad, TP_ERROR_INVALID_ARG);
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
   bad = rp;
   bad.end_modules = 4.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
-      &bad, TP_ERROR_INVALID_ARG);
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
 
   g_free (sc.img);
   tag36h11_destroy (family);

@@ -18,9 +18,9 @@
 #include <apriltag/tagStandard41h12.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-posecsv.h"
-#include "tagpose/tp-render.h"
+#include <tagpose/tagpose-sim.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-posecsv.h>
 
 #define WIDTH 640
 #define HEIGHT 512
@@ -503,7 +503,7 @@ expect_render_error (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
   GError *error = NULL;
   assert_false (tp_render (lut, cam, pose, p, out, stride, &error));
   assert_non_null (error);
-  assert_true (error->domain == TP_ERROR);
+  assert_true (error->domain == TAGPOSE_ERROR);
   assert_int_equal (error->code, code);
   if (strstr (error->message, fragment) == NULL)
     fail_msg ("'%s' does not mention '%s'", error->message, fragment);
@@ -524,48 +524,48 @@ test_bad_args (void **state)
   tp_render_params_init (&params);
   tp_pose_from_xyz_euler_deg (0.0, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0, &pose);
 
-  expect_render_error (NULL, &cam, &pose, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "LUT");
-  expect_render_error (lut, NULL, &pose, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "camera");
-  expect_render_error (lut, &cam, NULL, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "pose");
-  expect_render_error (lut, &cam, &pose, NULL, buf, WIDTH, TP_ERROR_INVALID_ARG, "param");
-  expect_render_error (lut, &cam, &pose, &params, NULL, WIDTH, TP_ERROR_INVALID_ARG, "output");
-  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH - 1, TP_ERROR_INVALID_ARG,
+  expect_render_error (NULL, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "LUT");
+  expect_render_error (lut, NULL, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "camera");
+  expect_render_error (lut, &cam, NULL, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "pose");
+  expect_render_error (lut, &cam, &pose, NULL, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "param");
+  expect_render_error (lut, &cam, &pose, &params, NULL, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "output");
+  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH - 1, TAGPOSE_ERROR_INVALID_ARG,
       "stride");
 
   tp_camera_init_pinhole (&empty, 0, 0, FOCAL_PX, FOCAL_PX, 0.0, 0.0);
-  expect_render_error (lut, &empty, &pose, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "0×0");
+  expect_render_error (lut, &empty, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "0×0");
 
   bad = params;
   bad.supersample = 0;
-  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TP_ERROR_INVALID_ARG, "supersample");
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "supersample");
   bad = params;
   bad.blur_sigma_px = -1.0;
-  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TP_ERROR_INVALID_ARG, "blur");
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "blur");
   bad = params;
   bad.noise_sigma = NAN;
-  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TP_ERROR_INVALID_ARG, "noise");
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "noise");
   bad = params;
   bad.exposure = -0.5;
-  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TP_ERROR_INVALID_ARG, "exposure");
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "exposure");
   bad = params;
   bad.white = INFINITY;
-  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TP_ERROR_INVALID_ARG, "white");
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "white");
 
   pose.t[2] = NAN;
-  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "pose");
+  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "pose");
   pose.t[2] = HOME_Z_MM;
 
   /* A family libapriltag does not know. */
   g_free (lut->family);
   lut->family = g_strdup ("tag99h99");
-  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TP_ERROR_NOT_FOUND, "tag99h99");
+  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_NOT_FOUND, "tag99h99");
   tp_lut_free (lut);
 
   /* An id beyond the family's codes (tag36h11 has 587). */
   lut = tp_lut_new ("tag36h11", "mm", &error);
   g_assert_no_error (error);
   assert_true (tp_lut_add_tag (lut, 587, TAG_SIZE_MM, &pose, 1.0, &error));
-  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TP_ERROR_INVALID_ARG, "587");
+  expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "587");
   tp_lut_free (lut);
 
   g_free (buf);
@@ -749,21 +749,21 @@ test_png_errors (void **state)
   char *unwritable = g_build_filename (dir, "no-such-dir", "out.png", NULL);
   guint8 pixel = 0;
 
-  expect_png_read_error (missing, TP_ERROR_IO);
+  expect_png_read_error (missing, TAGPOSE_ERROR_IO);
   assert_true (g_file_set_contents (text, "not an image\n", -1, NULL));
-  expect_png_read_error (text, TP_ERROR_PARSE);
+  expect_png_read_error (text, TAGPOSE_ERROR_PARSE);
   assert_true (g_file_set_contents (cut, (const char *) png_rgb8_3x2, 50, NULL));
-  expect_png_read_error (cut, TP_ERROR_PARSE);
+  expect_png_read_error (cut, TAGPOSE_ERROR_PARSE);
 
   assert_false (tp_write_png_gray8 (unwritable, &pixel, 1, 1, 1, &error));
-  assert_int_equal (error->code, TP_ERROR_IO);
+  assert_int_equal (error->code, TAGPOSE_ERROR_IO);
   assert_non_null (strstr (error->message, unwritable));
   g_clear_error (&error);
   assert_false (tp_write_png_gray8 (missing, NULL, 1, 1, 1, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_false (tp_write_png_gray8 (missing, &pixel, 2, 1, 1, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 
   g_free (missing);

@@ -16,10 +16,10 @@
 #include <gst/gst.h>
 
 #include "tp-test-util.h"
-#include "tagpose/tp-error.h"
-#include "tagpose/tp-posecsv.h"
-#include "tagpose/tp-render.h"
-#include "tagpose/tp-steps.h"
+#include <tagpose/tagpose-sim.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-posecsv.h>
+#include <tagpose/tp-steps.h>
 
 #define EPS 1e-12
 
@@ -167,7 +167,7 @@ assert_evaluate_fails (const double *x, int n, int window, const TpStepsPlateau 
 {
   GError *error = NULL;
   assert_null (tp_steps_evaluate (x, NULL, n, window, p, n_p, step, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 }
 
@@ -300,14 +300,14 @@ test_plateaus_staircase (void **state)
 
   /* 9 rows are not 2 steps (5 positions) of 3, nor 1 step of 4 */
   assert_null (tp_steps_plateaus_staircase (s, 2, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   assert_non_null (strstr (error->message, "9 rows"));
   g_clear_error (&error);
   assert_null (tp_steps_plateaus_staircase (s, 1, 4, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_null (tp_steps_plateaus_staircase (s, 0, 9, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   tp_steps_series_free (s);
 
@@ -315,7 +315,7 @@ test_plateaus_staircase (void **state)
   g_array_index (rows, TpPoseRow, 3).valid = FALSE;
   s = tp_steps_series_new (rows, TP_STEPS_AXIS_X, 1);
   assert_null (tp_steps_plateaus_staircase (s, 1, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   assert_non_null (strstr (error->message, "position 1"));
   g_clear_error (&error);
   tp_steps_series_free (s);
@@ -429,21 +429,21 @@ test_find_plateaus_none (void **state)
 
   /* pure noise */
   assert_null (tp_steps_find_plateaus (x, 500, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
   g_free (x);
   assert_null (tp_steps_find_plateaus (constant, 9, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
   /* too short for 3 plateaus of 3 */
   assert_null (tp_steps_find_plateaus (hand_x, 7, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_NOT_FOUND);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND);
   g_clear_error (&error);
   assert_null (tp_steps_find_plateaus (with_nan, 9, 3, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
   assert_null (tp_steps_find_plateaus (constant, 9, 1, &error));
-  g_assert_error (error, TP_ERROR, TP_ERROR_INVALID_ARG);
+  g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 }
 

@@ -8,7 +8,7 @@
 #include <math.h>
 #include <string.h>
 #include <tagpose/tagpose.h>
-#include <tagpose/tp-trajectory.h>
+#include <tagpose/tagpose-sim.h>
 
 #include "tp-test-util.h"
 
@@ -82,12 +82,12 @@ test_pose_params_parse (void **state)
     assert_true (fabs (p[i] - um[i]) < 1e-9);
   for (guint i = 0; i < G_N_ELEMENTS (bad); i++) {
     assert_false (tp_pose_params_parse (bad[i], 1.0, p, &error));
-    assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+    assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
     assert_non_null (strstr (error->message, bad[i]));
     g_clear_error (&error);
   }
   assert_false (tp_pose_params_parse ("0,0,0,0,0,0", 0.0, p, &error));
-  assert_int_equal (error->code, TP_ERROR_INVALID_ARG);
+  assert_int_equal (error->code, TAGPOSE_ERROR_INVALID_ARG);
   g_clear_error (&error);
 }
 
@@ -143,11 +143,11 @@ test_staircase (void **state)
   tp_trajectory_free (t);
 
   expect_error (tp_trajectory_new_staircase (base, TP_AXIS_X, 1.0, 2, 0, &error), &error,
-      TP_ERROR_INVALID_ARG, "frame");
+      TAGPOSE_ERROR_INVALID_ARG, "frame");
   expect_error (tp_trajectory_new_staircase (base, TP_AXIS_X, NAN, 2, 1, &error), &error,
-      TP_ERROR_INVALID_ARG, "step");
+      TAGPOSE_ERROR_INVALID_ARG, "step");
   expect_error (tp_trajectory_new_staircase (base, TP_N_AXES, 1.0, 2, 1, &error), &error,
-      TP_ERROR_INVALID_ARG, "axis");
+      TAGPOSE_ERROR_INVALID_ARG, "axis");
 }
 
 static void
@@ -175,9 +175,9 @@ test_sine (void **state)
   tp_trajectory_free (t);
 
   expect_error (tp_trajectory_new_sine (base, TP_AXIS_X, 1.0, 1, &error), &error,
-      TP_ERROR_INVALID_ARG, "period");
+      TAGPOSE_ERROR_INVALID_ARG, "period");
   expect_error (tp_trajectory_new_sine (base, TP_AXIS_X, INFINITY, 10, &error), &error,
-      TP_ERROR_INVALID_ARG, "amplitude");
+      TAGPOSE_ERROR_INVALID_ARG, "amplitude");
 }
 
 /* Uniform in base ± range, reproducible from the seed, different for another seed. */
@@ -218,11 +218,11 @@ test_random (void **state)
   assert_pose_params (tp_trajectory_get_position (flat, 2), base);
 
   expect_error (tp_trajectory_new_random (base, range, 0, 7, &error), &error,
-      TP_ERROR_INVALID_ARG, "random");
+      TAGPOSE_ERROR_INVALID_ARG, "random");
   {
     double negative[TP_N_AXES] = { 1, 1, -1, 1, 1, 1 };
     expect_error (tp_trajectory_new_random (base, negative, 3, 7, &error), &error,
-        TP_ERROR_INVALID_ARG, "range of z");
+        TAGPOSE_ERROR_INVALID_ARG, "range of z");
   }
   tp_trajectory_free (a);
   tp_trajectory_free (b);
@@ -247,15 +247,15 @@ test_new_from_poses (void **state)
   assert_memory_equal (tp_trajectory_pose_at (t, 6), &poses[0], sizeof (TpPose));
   tp_trajectory_free (t);
 
-  expect_error (tp_trajectory_new (poses, 0, 1, &error), &error, TP_ERROR_INVALID_ARG, "pose");
-  expect_error (tp_trajectory_new (poses, 2, 0, &error), &error, TP_ERROR_INVALID_ARG,
+  expect_error (tp_trajectory_new (poses, 0, 1, &error), &error, TAGPOSE_ERROR_INVALID_ARG, "pose");
+  expect_error (tp_trajectory_new (poses, 2, 0, &error), &error, TAGPOSE_ERROR_INVALID_ARG,
       "frames");
   poses[1].t[2] = NAN;
-  expect_error (tp_trajectory_new (poses, 2, 1, &error), &error, TP_ERROR_INVALID_ARG,
+  expect_error (tp_trajectory_new (poses, 2, 1, &error), &error, TAGPOSE_ERROR_INVALID_ARG,
       "pose 1");
   {
     double bad[TP_N_AXES] = { 0, 0, INFINITY, 0, 0, 0 };
-    expect_error (tp_trajectory_new_static (bad, &error), &error, TP_ERROR_INVALID_ARG,
+    expect_error (tp_trajectory_new_static (bad, &error), &error, TAGPOSE_ERROR_INVALID_ARG,
         "pose z");
   }
   tp_trajectory_free (NULL);
@@ -294,14 +294,14 @@ test_parse_specs (void **state)
 
   for (guint i = 0; i < G_N_ELEMENTS (bad_stairs); i++) {
     expect_error (tp_trajectory_parse_staircase (bad_stairs[i], base, 1.0, &error), &error,
-        TP_ERROR_INVALID_ARG, bad_stairs[i]);
+        TAGPOSE_ERROR_INVALID_ARG, bad_stairs[i]);
   }
   for (guint i = 0; i < G_N_ELEMENTS (bad_sines); i++) {
     expect_error (tp_trajectory_parse_sine (bad_sines[i], base, 1.0, &error), &error,
-        TP_ERROR_INVALID_ARG, bad_sines[i]);
+        TAGPOSE_ERROR_INVALID_ARG, bad_sines[i]);
   }
   expect_error (tp_trajectory_parse_sine ("x,1,10", base, -1.0, &error), &error,
-      TP_ERROR_INVALID_ARG, "unit");
+      TAGPOSE_ERROR_INVALID_ARG, "unit");
 }
 
 /* A posesink CSV: rows with a pose, one frame each; rows without are skipped and counted. */
@@ -342,8 +342,8 @@ test_load (void **state)
   row.valid = FALSE;
   tp_pose_row_to_csv (&row, csv);
   assert_true (g_file_set_contents (empty, csv->str, -1, NULL));
-  expect_error (tp_trajectory_load (empty, NULL, &error), &error, TP_ERROR_NOT_FOUND, empty);
-  expect_error (tp_trajectory_load (missing, NULL, &error), &error, TP_ERROR_IO, missing);
+  expect_error (tp_trajectory_load (empty, NULL, &error), &error, TAGPOSE_ERROR_NOT_FOUND, empty);
+  expect_error (tp_trajectory_load (missing, NULL, &error), &error, TAGPOSE_ERROR_IO, missing);
 
   g_string_free (csv, TRUE);
   g_free (path);

@@ -1,20 +1,27 @@
 # Command-line programs over libtagpose.
-# name : extra dependencies
-tool_names = {
-  'tagpose-render' : [],
+# name : libraries beyond the core (a disabled feature's library disables the tool)
+tool_deps = {
+  'tagpose-render' : [tagpose_sim_dep],
   'tagpose-score' : [],
-  'tagpose-bench' : [],
-  'tagpose-fakecam' : [aravis_dep],
-  'tagpose-design' : [],
-  'tagpose-array' : [],
-  'tagpose-calibrate' : [],
-  'tagpose-steps' : [],
+  'tagpose-bench' : [tagpose_sim_dep],
+  'tagpose-fakecam' : [tagpose_sim_dep, aravis_dep],
+  'tagpose-design' : [tagpose_setup_dep],
+  'tagpose-array' : [tagpose_setup_dep],
+  'tagpose-calibrate' : [tagpose_setup_dep, tagpose_sim_dep],
+  'tagpose-steps' : [tagpose_eval_dep],
+}
+tool_enabled = {
+  'tagpose-fakecam' : aravis_dep.found() and have_sim,
+  'tagpose-array' : have_drawings,
+  'tagpose-calibrate' : have_calibration,
 }
 tools = {}
-foreach t, extra : tool_names
-  tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
-    dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
-    install : true) }
+foreach t, extra : tool_deps
+  if tool_enabled.get(t, true)
+    tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
+      dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
+      install : true) }
+  endif
 endforeach
 
 # `meson test -C build --benchmark` prints the frame rates; it needs the uninstalled plugin.
@@ -22,4 +29,7 @@ bench_env = environment()
 bench_env.set('GST_PLUGIN_PATH', meson.project_build_root() / 'plugins')
 bench_env.set('GST_REGISTRY', meson.project_build_root() / 'registry-bench.bin')
 bench_env.set('TAGPOSE_DATA_DIR', datadir)
-benchmark('pipeline-fps', tools['tagpose-bench'], env : bench_env, timeout : 1800, verbose : true)
+if 'tagpose-bench' in tools
+  benchmark('pipeline-fps', tools['tagpose-bench'], env : bench_env, timeout : 1800,
+    verbose : true)
+endif

@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-setup.h>
 #include <tagpose/tp-arraydoc.h>
 
 static int opt_rows = 0, opt_cols = 0, opt_first_id = 0;
@@ -64,7 +65,7 @@ static GOptionEntry entries[] = {
 static gboolean
 bad_option (GError **error, const char *option, const char *message, double value)
 {
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s (got %g)", option, message,
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "%s: %s (got %g)", option, message,
       value);
   return FALSE;
 }
@@ -76,7 +77,7 @@ check_options (GError **error)
       || opt_family != NULL || opt_first_id != 0 || opt_name != NULL || opt_unit != NULL;
 
   if (opt_input != NULL && grid_given) {
-    g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG,
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
         "--input: not combined with the grid options (--rows, --cols, --size, --gap, "
         "--family, --first-id, --name, --unit)");
     return FALSE;
@@ -96,13 +97,13 @@ check_options (GError **error)
   if (!(opt_dpi > 0.0 && isfinite (opt_dpi)))
     return bad_option (error, "--dpi", "must be positive", opt_dpi);
   if (opt_lut == NULL && opt_outputs == NULL) {
-    g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG,
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
         "nothing to write: give --lut FILE and/or --output FILE");
     return FALSE;
   }
   for (int i = 0; opt_outputs != NULL && opt_outputs[i] != NULL; i++)
     if (!tp_arraydoc_format_supported (opt_outputs[i])) {
-      g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG,
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
           "--output: %s: unknown format (the name must end in .svg, .pdf or .png)",
           opt_outputs[i]);
       return FALSE;
@@ -114,7 +115,7 @@ check_options (GError **error)
 static void
 option_error (GError **error, const char *option, GError *local)
 {
-  g_set_error (error, TP_ERROR, local->code, "%s: %s", option, local->message);
+  g_set_error (error, TAGPOSE_ERROR, local->code, "%s: %s", option, local->message);
   g_error_free (local);
 }
 
@@ -129,7 +130,7 @@ make_grid (GError **error)
 
   if (!g_strv_contains (families, family)) {
     char *list = g_strjoinv (", ", (char **) families);
-    g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "--family: unknown family '%s' (one of "
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "--family: unknown family '%s' (one of "
         "%s)", family, list);
     g_free (list);
     return NULL;

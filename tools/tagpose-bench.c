@@ -16,6 +16,7 @@
 #include <apriltag/tag36h11.h>
 #include <gst/gst.h>
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 
 #include "tagpose-tool.h"
 

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 #include <tagpose/tp-calib.h>
 
 #include "tagpose-tool.h"
@@ -172,7 +173,7 @@ add_images (TpCalib *c, TpDetector *det, char **images, int n, int *index, GErro
     index[i] = tp_calib_add_image (c, det, !opt_no_refine, images[i], &err);
     if (index[i] >= 0)
       continue;
-    if (err->code != TP_ERROR_NOT_FOUND) {
+    if (err->code != TAGPOSE_ERROR_NOT_FOUND) {
       g_propagate_error (error, err);
       return FALSE;
     }
@@ -192,7 +193,7 @@ distance_views (TpCalib *c, TpDetector *det, char **images, const int *index, in
 
   if (opt_distance_images == NULL) {
     if (index[0] < 0) {
-      g_set_error (error, TP_ERROR, TP_ERROR_NOT_FOUND,
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND,
           "--distance: the first image, %s, shows no tag: give --distance-image", images[0]);
       g_array_unref (refs);
       return NULL;

@@ -25,6 +25,7 @@
 #include <glib-unix.h>
 #include <glib/gstdio.h>
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 #include <tagpose/tp-trajectory.h>
 
 #include "tagpose-tool.h"
@@ -522,7 +523,7 @@ check_network_is_private (GError **error)
   char *outside = NULL;
 
   if (getifaddrs (&list) != 0) {
-    g_set_error (error, TP_ERROR, TP_ERROR_FAILED, "cannot list network interfaces: %s",
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "cannot list network interfaces: %s",
         g_strerror (errno));
     return FALSE;
   }
@@ -532,7 +533,7 @@ check_network_is_private (GError **error)
   freeifaddrs (list);
   if (outside == NULL)
     return TRUE;
-  g_set_error (error, TP_ERROR, TP_ERROR_FAILED,
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED,
       "network interface %s is up; run tagpose-fakecam in a private network namespace "
       "holding only lo, e.g. unshare -n sh -c 'ip link set lo up; tagpose-fakecam ...' "
       "(docs/CAMERA.md)", outside);

@@ -17,6 +17,7 @@
 
 #include <glib/gstdio.h>
 #include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
 #include <tagpose/tp-trajectory.h>
 
 #include "tagpose-tool.h"

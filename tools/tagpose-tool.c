@@ -12,7 +12,7 @@ tp_tool_bad_option (GError **error, const char *option, const char *format, ...)
   va_start (args, format);
   msg = g_strdup_vprintf (format, args);
   va_end (args);
-  g_set_error (error, TP_ERROR, TP_ERROR_INVALID_ARG, "%s: %s", option, msg);
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "%s: %s", option, msg);
   g_free (msg);
   return FALSE;
 }

@@ -3,7 +3,7 @@
 
 #include <glib.h>
 
-/* Sets @error (TP_ERROR_INVALID_ARG) to "OPTION: message" and returns FALSE. */
+/* Sets @error (TAGPOSE_ERROR_INVALID_ARG) to "OPTION: message" and returns FALSE. */
 gboolean tp_tool_bad_option (GError **error, const char *option, const char *format, ...)
     G_GNUC_PRINTF (3, 4);
 

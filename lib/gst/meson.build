@@ -1,6 +1,9 @@
 # libtagpose-meta: the GstMeta types, for the elements and for applications.
 libtagpose_meta = shared_library('tagpose-meta', files('tagpose-meta.c'),
   dependencies : [tagpose_dep, gst_dep, gst_video_dep],
+  gnu_symbol_visibility : 'hidden',
+  link_args : tp_link_args,
+  link_depends : tp_version_script,
   version : meson.project_version(),
   install : true)
 

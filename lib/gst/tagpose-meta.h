@@ -32,14 +32,14 @@ typedef struct {
   guint n_border_dropped;   /* detections dropped because they touched the image border */
 } TagposeDetectionMeta;
 
-GType tagpose_detection_meta_api_get_type (void);
+TP_API GType tagpose_detection_meta_api_get_type (void);
 #define TAGPOSE_DETECTION_META_API_TYPE (tagpose_detection_meta_api_get_type ())
-const GstMetaInfo *tagpose_detection_meta_get_info (void);
+TP_API const GstMetaInfo *tagpose_detection_meta_get_info (void);
 #define TAGPOSE_DETECTION_META_INFO (tagpose_detection_meta_get_info ())
 
 /* Adds a detection meta holding a copy of @tags (@n entries, may be 0). Returns the meta, owned
  * by @buffer. The buffer must be writable. */
-TagposeDetectionMeta *gst_buffer_add_tagpose_detection_meta (GstBuffer *buffer,
+TP_API TagposeDetectionMeta *gst_buffer_add_tagpose_detection_meta (GstBuffer *buffer,
     const gchar *family, guint width, guint height, const TagposeTag *tags, guint n);
 
 /* Set in the meta's flags when detection failed on this frame (the meta then holds no tags). */
@@ -92,17 +92,17 @@ typedef struct {
   guint fused_n_rejected;    /* tags rejected as outliers */
 } TagposePoseMeta;
 
-GType tagpose_pose_meta_api_get_type (void);
+TP_API GType tagpose_pose_meta_api_get_type (void);
 #define TAGPOSE_POSE_META_API_TYPE (tagpose_pose_meta_api_get_type ())
-const GstMetaInfo *tagpose_pose_meta_get_info (void);
+TP_API const GstMetaInfo *tagpose_pose_meta_get_info (void);
 #define TAGPOSE_POSE_META_INFO (tagpose_pose_meta_get_info ())
 
 /* Adds an empty pose meta (no poses, all counts 0). Owned by @buffer; must be writable. */
-TagposePoseMeta *gst_buffer_add_tagpose_pose_meta (GstBuffer *buffer, const gchar *solver,
+TP_API TagposePoseMeta *gst_buffer_add_tagpose_pose_meta (GstBuffer *buffer, const gchar *solver,
     TagposePoseMode mode, gdouble unit_in_mm);
 
 /* Replaces the per-tag poses with a copy of @poses (@n entries). */
-void tagpose_pose_meta_set_tag_poses (TagposePoseMeta *meta, const TagposeTagPose *poses, guint n);
+TP_API void tagpose_pose_meta_set_tag_poses (TagposePoseMeta *meta, const TagposeTagPose *poses, guint n);
 
 /* The pose meta of @buffer, or NULL. Borrowed. */
 #define gst_buffer_get_tagpose_pose_meta(b) \

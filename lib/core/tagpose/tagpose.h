@@ -1,0 +1,16 @@
+/* tagpose.h — libtagpose, the measuring core: detection, corner fit, LUT, camera, solvers,
+ * fusion, pose maths, the pose table. What the plugin and embedding applications link
+ * (pkg-config tagpose). No GStreamer. Simulation, set-up and evaluation have their own
+ * libraries and umbrella headers: tagpose-sim.h, tagpose-setup.h, tagpose-eval.h. */
+#pragma once
+
+#include <tagpose/tp-export.h>
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-pose.h>
+#include <tagpose/tp-camera.h>
+#include <tagpose/tp-detect.h>
+#include <tagpose/tp-refine.h>
+#include <tagpose/tp-lut.h>
+#include <tagpose/tp-pnp.h>
+#include <tagpose/tp-fusion.h>
+#include <tagpose/tp-posecsv.h>

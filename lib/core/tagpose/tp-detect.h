@@ -1,0 +1,83 @@
+/* tp-detect.h — AprilTag detection over libapriltag.
+ *
+ * Detects on a borrowed 8-bit plane without copying it (except with quad_sigma set and
+ * quad_decimate 1, where libapriltag would filter the frame in place: it then works on a private
+ * copy and gives the same detections). Corners, centre and homography are
+ * returned in OpenCV's pixel convention (libapriltag's coordinates minus 0.5 px). Corner order
+ * is libapriltag's: in the tag frame (x right, y down on the printed tag, z into the tag)
+ * corner 0 = (-s/2, +s/2), 1 = (+s/2, +s/2), 2 = (+s/2, -s/2), 3 = (-s/2, -s/2).
+ */
+#pragma once
+
+#include <tagpose/tp-export.h>
+#include <glib.h>
+#include <tagpose/tp-camera.h>
+
+G_BEGIN_DECLS
+
+/* Detector settings. Plain value type; @family points to a static or caller-owned string. */
+typedef struct {
+  const char *family;        /* libapriltag family name, e.g. "tag36h11" */
+  double quad_decimate;      /* QD: decimation of the quad search, >= 1 */
+  int nthreads;              /* NT: worker threads, >= 1 */
+  double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
+  gboolean refine_edges;     /* snap quad edges to strong gradients */
+  double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
+  int max_hamming;           /* corrected bit errors accepted, 0..3 (libapriltag's bits_corrected) */
+  double min_margin;         /* detections below this decision margin are dropped */
+  double border_px;          /* detections whose corners or white quiet zone (the whole tag, by
+                                its homography) come closer than this to the image edge are
+                                dropped: libapriltag fits cut tags to the image edge (px, OpenCV) */
+  gboolean refine_corners;   /* after libapriltag, fit the black square's edges to sub-pixel
+                                accuracy (tp-refine.h): libapriltag's corners scatter 0.05-0.2 px
+                                and sit ~0.05 px outwards, which biases z; default TRUE */
+  const TpCamera *camera;    /* borrowed, may be NULL: lens model for the edge fit, so that edges
+                                are straight in undistorted pixels; must outlive the detector */
+} TpDetectorParams;
+
+/* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
+ * max hamming 2, min margin 0, border 4 px, corner refinement on, no camera. */
+TP_API void tp_detector_params_init (TpDetectorParams *p);
+
+/* One detected tag. Plain value type. Pixel coordinates in OpenCV convention. */
+typedef struct {
+  int id;                 /* tag id within the family */
+  int hamming;            /* corrected bit errors */
+  float decision_margin;  /* libapriltag's decision margin (higher is better) */
+  double center[2];       /* tag centre, px */
+  double corners[4][2];   /* corners in libapriltag order, px */
+  double H[9];            /* homography from tag square [-1,1]^2 to pixels, row-major */
+  gboolean refined;       /* TRUE when tagpose's edge fit replaced libapriltag's corners
+                             (FALSE: refinement off, or it failed and libapriltag's are kept) */
+} TpDetection;
+
+typedef struct _TpDetector TpDetector;
+
+/* Names of all families libapriltag ships, NULL-terminated, static. */
+TP_API const char *const *tp_detector_family_names (void);
+
+/* The largest max_hamming whose libapriltag decode table for @family fits the detector's memory
+ * budget (256 MB): 2 for tag36h11, 1 for the 48- to 52-bit families. -1 for an unknown family. */
+TP_API int tp_detector_max_hamming_for (const char *family);
+
+/* Creates a detector; fails with an error naming the family if it is unknown.
+ * Free with tp_detector_free(). */
+TP_API TpDetector *tp_detector_new (const TpDetectorParams *params, GError **error);
+
+/* Applies new settings; the family is rebuilt only if it changed. On error the detector
+ * keeps its previous settings. */
+TP_API gboolean tp_detector_set_params (TpDetector *det, const TpDetectorParams *params, GError **error);
+
+/* Current settings (the family string is owned by the detector). */
+TP_API const TpDetectorParams *tp_detector_get_params (const TpDetector *det);
+
+/* Detects tags in a borrowed 8-bit plane. @out (a GArray of TpDetection, caller-owned) is
+ * cleared then filled. @n_border_dropped, if not NULL, receives the count dropped at the image
+ * border. Images smaller than 8×8 px or with stride < width fail with an error. Not thread-safe
+ * per detector. */
+TP_API gboolean tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
+    int stride, GArray *out, int *n_border_dropped, GError **error);
+
+TP_API void tp_detector_free (TpDetector *det);
+
+G_END_DECLS

@@ -1,0 +1,74 @@
+/* tp-lut.h — the tag look-up table: where each tag sits on the array.
+ *
+ * File format: docs/LUT-FORMAT.md. A text file with '#' comments, a header declaring
+ * the unit and family, and one line per tag giving its pose on the array or its four corners.
+ * All lengths in a loaded TpLut are in the file's declared unit (mm unless stated).
+ */
+#pragma once
+
+#include <tagpose/tp-export.h>
+#include <glib.h>
+#include <tagpose/tp-pose.h>
+
+G_BEGIN_DECLS
+
+/* One tag on the array. Plain value type. */
+typedef struct {
+  int id;                  /* tag id within the LUT's family */
+  double size;             /* edge of the black square (libapriltag's tagsize), LUT unit, > 0 */
+  TpPose tag_in_array;     /* tag frame -> array frame; the tag frame's origin is the tag centre */
+  double corners[4][3];    /* corners in the array frame, libapriltag corner order, LUT unit */
+  double weight;           /* fusion weight, > 0, default 1 */
+  gboolean from_corners;   /* TRUE when the file gave corners (pose is then a best fit) */
+} TpLutTag;
+
+/* A loaded LUT. Owns its strings and tag array. */
+typedef struct {
+  char *name;              /* free-text array name, may be NULL */
+  char *family;            /* libapriltag family, e.g. "tag36h11" */
+  char *unit;              /* "mm", "um", "m" or "in" */
+  double unit_in_mm;       /* millimetres per LUT unit */
+  GArray *tags;            /* TpLutTag, in file order */
+  GHashTable *by_id;       /* id -> index into @tags (internal) */
+} TpLut;
+
+/* Creates an empty LUT; @unit must be a known unit. Free with tp_lut_free(). */
+TP_API TpLut *tp_lut_new (const char *family, const char *unit, GError **error);
+
+/* Adds a tag given its pose on the array; corners are derived. Fails on duplicate id or
+ * non-positive size. */
+TP_API gboolean tp_lut_add_tag (TpLut *lut, int id, double size, const TpPose *tag_in_array,
+    double weight, GError **error);
+
+/* Adds a tag given its 4 measured corners (array frame, libapriltag order); the pose and size
+ * are fitted (least squares). Fails on duplicate id or degenerate corners. */
+TP_API gboolean tp_lut_add_tag_corners (TpLut *lut, int id, const double corners[4][3],
+    double weight, GError **error);
+
+/* Rectangular grid: rows×cols tags, ids first_id.. row-major from the top-left, pitch =
+ * size + gap, array origin at the centre of the grid (for an odd grid the centre tag),
+ * x along increasing column, y along increasing row, z = x × y. */
+TP_API TpLut *tp_lut_new_grid (const char *family, const char *unit, int rows, int cols,
+    double size, double gap, int first_id, GError **error);
+
+/* Loads a LUT file; errors carry the file name and line number. Free with tp_lut_free(). */
+TP_API TpLut *tp_lut_load (const char *path, GError **error);
+
+/* Writes @lut in the documented format (poses, or corners for tags loaded from corners). */
+TP_API gboolean tp_lut_save (const TpLut *lut, const char *path, GError **error);
+
+/* The tag with @id, or NULL. Borrowed pointer, valid until the LUT changes. */
+TP_API const TpLutTag *tp_lut_find (const TpLut *lut, int id);
+
+/* Number of tags. */
+TP_API guint tp_lut_size (const TpLut *lut);
+
+/* The i-th tag, borrowed. */
+TP_API const TpLutTag *tp_lut_get (const TpLut *lut, guint i);
+
+TP_API void tp_lut_free (TpLut *lut);
+
+/* Corner i of a square tag of edge @size in its own frame (libapriltag order), z = 0. */
+TP_API void tp_tag_corner_local (double size, int i, double out[3]);
+
+G_END_DECLS

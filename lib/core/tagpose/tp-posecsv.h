@@ -1,0 +1,47 @@
+/* tp-posecsv.h — the pose table that posesink writes and tools read.
+ *
+ * CSV header: frame,pts_ns,tags_used,tags_rejected,x,y,z,rx,ry,rz,qw,qx,qy,qz,rms_px
+ * One row per frame: the pose of the array in the camera; x, y, z in LUT units; rx, ry, rz in
+ * degrees (R = Rz·Ry·Rx); quaternion (w, x, y, z). A frame without a pose has empty pose fields.
+ * JSON lines carry the same keys (pose keys null when there is no pose).
+ */
+#pragma once
+
+#include <tagpose/tp-export.h>
+#include <stdio.h>
+#include <glib.h>
+#include <tagpose/tp-pose.h>
+
+G_BEGIN_DECLS
+
+/* One row. Plain value type. */
+typedef struct {
+  guint64 frame;          /* frame index (or camera frame id) */
+  gint64 pts_ns;          /* presentation timestamp, ns, -1 if none */
+  int tags_used;          /* tags in the pose */
+  int tags_rejected;      /* tags rejected as outliers */
+  gboolean valid;         /* FALSE: no pose in this frame */
+  TpPose pose;            /* array in camera (LUT unit) */
+  double rms_px;          /* reprojection RMS, px, NaN if unknown */
+} TpPoseRow;
+
+/* The CSV header line, without newline. Static string. */
+TP_API const char *tp_pose_csv_header (void);
+
+/* Appends one CSV row (with newline) to @out. Locale-independent; x, y, z and rx, ry, rz with 9
+ * decimals, the quaternion with 12, rms_px with 6: nanometres and micro-degrees round-trip.
+ * Empty fields: no pose (!valid), pts_ns < 0, non-finite values (NaN rms_px). */
+TP_API void tp_pose_row_to_csv (const TpPoseRow *row, GString *out);
+
+/* Appends one JSON object line (with newline) to @out: the CSV keys and numbers, null for the
+ * empty fields. */
+TP_API void tp_pose_row_to_json (const TpPoseRow *row, GString *out);
+
+/* Reads a posesink CSV file. Returns a GArray of TpPoseRow (free with g_array_unref), or NULL
+ * with an error "FILE:LINE: ..." (TAGPOSE_ERROR_PARSE; TAGPOSE_ERROR_IO if unreadable). The pose is
+ * rebuilt from the quaternion when present (its norm must be 1 ± 1e-6), else from the Euler
+ * angles; rows without a pose get valid = FALSE and the identity. CRLF, blanks around fields
+ * and blank lines are tolerated. */
+TP_API GArray *tp_pose_csv_load (const char *path, GError **error);
+
+G_END_DECLS

@@ -1,0 +1,76 @@
+/* tp-refine.h — sub-pixel refinement of a tag's quad (the four corners of its black square).
+ *
+ * Pixel coordinates follow OpenCV (centre of the top-left pixel at (0, 0)); corner order is
+ * libapriltag's: corner i is the image of (-1, 1), (1, 1), (1, -1), (-1, -1) of the tag square
+ * [-1, 1]², and edge i runs from corner i to corner i + 1 (mod 4).
+ *
+ * Method: each edge is sampled along its length, away from the corners. At every sample a
+ * window of whole-pixel steps along the pixel row or column nearest to the edge normal gives
+ * the edge's crossing as the centroid of the intensity step (the sum of the normalised
+ * profile), which is exact for a straight edge in an area-sampled image under any symmetric
+ * blur, at any angle and sub-pixel phase; the inner and outer levels are read half a module
+ * off the edge and fitted along it. A total least-squares line per edge (one robust rejection
+ * round) and the intersections of adjacent lines give the corners; a second pass re-centres the
+ * windows on the new lines. With a camera model the lines are fitted in undistorted pixels.
+ */
+#pragma once
+
+#include <tagpose/tp-export.h>
+#include <glib.h>
+#include <tagpose/tp-camera.h>
+
+G_BEGIN_DECLS
+
+/* Refinement settings. Plain value type; @camera is borrowed. */
+typedef struct {
+  double width_at_border;     /* modules across the quad: libapriltag's family->width_at_border
+                                 (8 for tag36h11), >= 3; the module sets where the inner and
+                                 outer levels are read (half a module off the edge) */
+  double max_halfwidth_px;    /* how far the window may reach across the edge, px (also at
+                                 most 0.4 module; whole pixels along the row or column), and
+                                 how far the level reads keep from the module edges: should
+                                 cover the blur (>= ~3.5 sigma), default 3 */
+  double sample_step_px;      /* spacing of the samples along an edge, px, > 0, default 1.5 */
+  double end_modules;         /* length of each edge left out at either end (corner rounding),
+                                 modules, 0..0.4 width_at_border, default 0.5 */
+  double min_contrast;        /* least |outer - inner| level difference anywhere along an edge
+                                 (levels fitted along it), DN, default 10 */
+  int max_passes;             /* passes (each re-centres the windows), >= 1, default 2; stops
+                                 early once no corner moves by more than 1e-4 px */
+  const TpCamera *camera;     /* borrowed, may be NULL: its distortion is removed so that edges
+                                 are fitted as straight lines; NULL = distortion-free image */
+} TpRefineParams;
+
+/* Fills @p with the defaults above for tag36h11 (width_at_border 8), no camera. */
+TP_API void tp_refine_params_init (TpRefineParams *p);
+
+/* What a refinement saw. Plain value type; edge i runs from corner i to corner i + 1. */
+typedef struct {
+  int passes;                 /* passes run */
+  int n_used[4];              /* samples kept by the final line fit of each edge */
+  int n_rejected[4];          /* samples rejected as outliers there */
+  double residual_rms_px[4];  /* RMS distance of the kept samples from their line, px */
+  double contrast[4];         /* mean |outer - inner| level along the edge, DN */
+  double max_shift_px;        /* largest distance of a refined corner from its seed, px */
+} TpRefineStats;
+
+/* Refines @corners (seed in, result out, px) of the quad of one tag in a borrowed 8-bit plane
+ * (@stride bytes per row, >= @width). The seed must be within about the window half-length of
+ * the truth (libapriltag's corners are). On success the corners are replaced and @stats (may be
+ * NULL) is filled. Fails with TAGPOSE_ERROR_DEGENERATE, corners untouched, when the quad is not a
+ * convex quad of at least 2.5 px per module, when an edge's window or level reads leave the
+ * image, when an edge has too little contrast or too few consistent samples, or when a corner
+ * would move farther than the window reaches; TAGPOSE_ERROR_INVALID_ARG for bad arguments. */
+TP_API gboolean tp_refine_quad (const guint8 *data, int width, int height, int stride,
+    double corners[4][2], const TpRefineParams *params, TpRefineStats *stats, GError **error);
+
+/* The homography H (row-major, H[8] = 1) from the tag square [-1, 1]² to pixels with corner i
+ * the image of (-1, 1), (1, 1), (1, -1), (-1, -1), as libapriltag's detection H (up to scale).
+ * Returns FALSE, @H untouched, when three corners are collinear. */
+TP_API gboolean tp_quad_homography (const double corners[4][2], double H[9]);
+
+/* The tag centre: the intersection of the diagonals 0–2 and 1–3, px (the image of (0, 0)
+ * under tp_quad_homography). Returns FALSE, @center untouched, when they do not cross. */
+TP_API gboolean tp_quad_center (const double corners[4][2], double center[2]);
+
+G_END_DECLS

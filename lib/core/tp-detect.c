@@ -1,0 +1,389 @@
+/* tp-detect.c — AprilTag detection over libapriltag. */
+#include <tagpose/tp-detect.h>
+#include <tagpose/tp-error.h>
+
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
+#include <apriltag/apriltag.h>
+#include "tp-family.h"
+#include <tagpose/tp-refine.h>
+
+/* Smallest image libapriltag is asked to work on, px per side. */
+#define TP_DETECT_MIN_SIZE 8
+
+/* Largest decode table a detector may build. libapriltag's table grows with the square of the
+ * code length per corrected bit: max-hamming 2 costs 36 MB for tag36h11 but 7.5 GB for
+ * tagCircle49h12. */
+#define TP_DECODE_TABLE_BUDGET (256u << 20)
+
+struct _TpDetector {
+  TpDetectorParams params;        /* params.family points to family_name */
+  char *family_name;              /* owned */
+  const TpFamily *entry;     /* static */
+  apriltag_family_t *family;      /* owned, registered in td */
+  apriltag_detector_t *td;        /* owned */
+  guint8 *scratch;                /* copy of the frame when libapriltag would blur it in place */
+  gsize scratch_size;
+};
+
+void
+tp_detector_params_init (TpDetectorParams *p)
+{
+  p->family = "tag36h11";
+  p->quad_decimate = 2.0;
+  p->nthreads = 1;
+  p->quad_sigma = 0.0;
+  p->refine_edges = TRUE;
+  p->decode_sharpening = 0.25;
+  p->max_hamming = 2;
+  p->min_margin = 0.0;
+  p->border_px = 4.0;
+  p->refine_corners = TRUE;
+  p->camera = NULL;
+}
+
+const char *const *
+tp_detector_family_names (void)
+{
+  return tp_family_names ();
+}
+
+int
+tp_detector_max_hamming_for (const char *family)
+{
+  const TpFamily *entry = tp_family_find (family);
+  apriltag_family_t *fam;
+  int h = 0;
+
+  if (entry == NULL)
+    return -1;
+  fam = entry->create ();
+  while (h < 3 && tp_family_decode_table_bytes (fam, h + 1) <= TP_DECODE_TABLE_BUDGET)
+    h++;
+  entry->destroy (fam);
+  return h;
+}
+
+static gboolean
+check_params (const TpDetectorParams *p, const TpFamily **entry, GError **error)
+{
+  if (p->family == NULL || (*entry = tp_family_find (p->family)) == NULL) {
+    char *known = tp_family_list ();
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND,
+        "family: unknown AprilTag family '%s' (known: %s)",
+        p->family ? p->family : "(null)", known);
+    g_free (known);
+    return FALSE;
+  }
+  if (!(p->quad_decimate >= 1.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "quad-decimate: %g is not >= 1", p->quad_decimate);
+    return FALSE;
+  }
+  if (p->nthreads < 1) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "nthreads: %d is not >= 1", p->nthreads);
+    return FALSE;
+  }
+  if (!isfinite (p->quad_sigma)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "quad-sigma: %g is not finite", p->quad_sigma);
+    return FALSE;
+  }
+  if (!(p->decode_sharpening >= 0.0) || !isfinite (p->decode_sharpening)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "decode-sharpening: %g is not a finite value >= 0", p->decode_sharpening);
+    return FALSE;
+  }
+  if (p->max_hamming < 0 || p->max_hamming > 3) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "max-hamming: %d is not in 0..3", p->max_hamming);
+    return FALSE;
+  }
+  if (isnan (p->min_margin)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "min-margin: NaN");
+    return FALSE;
+  }
+  if (!(p->border_px >= 0.0) || !isfinite (p->border_px)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "border-px: %g is not a finite value >= 0", p->border_px);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* A libapriltag detector with @entry's family registered for @max_hamming corrected bits.
+ * The decode table of the family is built here, and is large for big families. */
+static apriltag_detector_t *
+build_detector (const TpFamily *entry, int max_hamming, apriltag_family_t **family,
+    GError **error)
+{
+  apriltag_family_t *fam = entry->create ();
+  apriltag_detector_t *td;
+  guint64 bytes = tp_family_decode_table_bytes (fam, max_hamming);
+
+  if (bytes > TP_DECODE_TABLE_BUDGET) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "max-hamming: %d for %s needs a %.1f GB decode table (limit %u MB); use at most %d",
+        max_hamming, entry->name, bytes / 1e9, TP_DECODE_TABLE_BUDGET >> 20,
+        tp_detector_max_hamming_for (entry->name));
+    entry->destroy (fam);
+    return NULL;
+  }
+  td = apriltag_detector_create ();
+  errno = 0;
+  apriltag_detector_add_family_bits (td, fam, max_hamming);
+  if (errno == ENOMEM) {
+    apriltag_detector_destroy (td);
+    entry->destroy (fam);
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED,
+        "family: out of memory building the decode table of %s for max-hamming %d",
+        entry->name, max_hamming);
+    return NULL;
+  }
+  *family = fam;
+  return td;
+}
+
+static void
+apply_numeric_params (apriltag_detector_t *td, const TpDetectorParams *p)
+{
+  td->quad_decimate = (float) p->quad_decimate;
+  td->nthreads = p->nthreads;
+  td->quad_sigma = (float) p->quad_sigma;
+  td->refine_edges = p->refine_edges;
+  td->decode_sharpening = p->decode_sharpening;
+}
+
+static void
+release_detector (TpDetector *det)
+{
+  if (det->td == NULL)
+    return;
+  /* The detector uninitialises the family's decode table, so it goes first. */
+  apriltag_detector_destroy (det->td);
+  det->entry->destroy (det->family);
+  det->td = NULL;
+  det->family = NULL;
+}
+
+TpDetector *
+tp_detector_new (const TpDetectorParams *params, GError **error)
+{
+  TpDetector *det = g_new0 (TpDetector, 1);
+
+  if (!tp_detector_set_params (det, params, error)) {
+    tp_detector_free (det);
+    return NULL;
+  }
+  return det;
+}
+
+gboolean
+tp_detector_set_params (TpDetector *det, const TpDetectorParams *params, GError **error)
+{
+  const TpFamily *entry = NULL;
+
+  g_return_val_if_fail (det != NULL && params != NULL, FALSE);
+
+  if (!check_params (params, &entry, error))
+    return FALSE;
+
+  if (det->td == NULL || entry != det->entry || params->max_hamming != det->params.max_hamming) {
+    apriltag_family_t *family = NULL;
+    apriltag_detector_t *td = build_detector (entry, params->max_hamming, &family, error);
+    if (td == NULL)
+      return FALSE;
+    release_detector (det);
+    det->td = td;
+    det->family = family;
+    det->entry = entry;
+  }
+
+  apply_numeric_params (det->td, params);
+  det->params = *params;
+  g_free (det->family_name);
+  det->family_name = g_strdup (entry->name);
+  det->params.family = det->family_name;
+  return TRUE;
+}
+
+const TpDetectorParams *
+tp_detector_get_params (const TpDetector *det)
+{
+  g_return_val_if_fail (det != NULL, NULL);
+  return &det->params;
+}
+
+/* Without decimation libapriltag blurs (or sharpens) its input in place when quad_sigma is
+ * set; the frame is borrowed and read-only, so it gets a private copy then (same detections). */
+static gboolean
+filters_in_place (const apriltag_detector_t *td)
+{
+  return !(td->quad_decimate > 1) && td->quad_sigma != 0;
+}
+
+static double
+distance_to_edge (const double p[2], int width, int height)
+{
+  /* The pixel grid spans [-0.5, width - 0.5] × [-0.5, height - 0.5] in OpenCV pixels. */
+  double d = MIN (p[0] + 0.5, width - 0.5 - p[0]);
+  d = MIN (d, p[1] + 0.5);
+  return MIN (d, height - 0.5 - p[1]);
+}
+
+/* TRUE when the whole tag, its white quiet zone included, lies at least @border px inside the
+ * image. A tag cut by the image edge is still decoded when only its border is cut, but libapriltag
+ * then fits the quad to the edge of the image and reports corners up to tens of px off, some of
+ * them well inside the image: checking the corners alone lets such tags through. */
+static gboolean
+quiet_zone_inside (const TpDetection *d, const apriltag_family_t *family, int width, int height,
+    double border)
+{
+  /* The tag square [-1, 1]² spans width_at_border modules; the tag, total_width modules. */
+  const double k = (double) family->total_width / family->width_at_border;
+  const double square[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
+
+  for (int c = 0; c < 4; c++) {
+    double p[2], w;
+    if (distance_to_edge (d->corners[c], width, height) < border)
+      return FALSE;
+    w = d->H[6] * k * square[c][0] + d->H[7] * k * square[c][1] + d->H[8];
+    p[0] = (d->H[0] * k * square[c][0] + d->H[1] * k * square[c][1] + d->H[2]) / w;
+    p[1] = (d->H[3] * k * square[c][0] + d->H[4] * k * square[c][1] + d->H[5]) / w;
+    if (!(w > 0) || distance_to_edge (p, width, height) < border)
+      return FALSE;
+  }
+  return TRUE;
+}
+
+/* Copies @ad into @out, moving every coordinate by -0.5 px (libapriltag -> OpenCV). */
+static void
+convert_detection (const apriltag_detection_t *ad, TpDetection *out)
+{
+  out->id = ad->id;
+  out->hamming = ad->hamming;
+  out->decision_margin = ad->decision_margin;
+  out->refined = FALSE;
+  out->center[0] = ad->c[0] - 0.5;
+  out->center[1] = ad->c[1] - 0.5;
+  for (int i = 0; i < 4; i++) {
+    out->corners[i][0] = ad->p[i][0] - 0.5;
+    out->corners[i][1] = ad->p[i][1] - 0.5;
+  }
+  /* H' = T(-0.5)·H: each of the first two rows loses 0.5 × the third. */
+  for (int c = 0; c < 3; c++) {
+    double h2 = MATD_EL (ad->H, 2, c);
+    out->H[c] = MATD_EL (ad->H, 0, c) - 0.5 * h2;
+    out->H[3 + c] = MATD_EL (ad->H, 1, c) - 0.5 * h2;
+    out->H[6 + c] = h2;
+  }
+}
+
+/* Replaces libapriltag's corners, centre and homography by those of tagpose's edge fit; keeps
+ * them where the fit fails (low contrast, tiny modules): the solvers still get a quad. */
+static void
+refine_detection (const TpDetector *det, const guint8 *data, int width, int height, int stride,
+    TpDetection *d)
+{
+  TpRefineParams rp;
+  double corners[4][2];
+
+  tp_refine_params_init (&rp);
+  rp.width_at_border = det->family->width_at_border;
+  rp.camera = det->params.camera;
+  memcpy (corners, d->corners, sizeof corners);
+  if (!tp_refine_quad (data, width, height, stride, corners, &rp, NULL, NULL))
+    return;
+  double H[9], centre[2];
+  if (!tp_quad_homography (corners, H) || !tp_quad_center (corners, centre))
+    return;
+  memcpy (d->corners, corners, sizeof corners);
+  memcpy (d->H, H, sizeof H);
+  memcpy (d->center, centre, sizeof centre);
+  d->refined = TRUE;
+}
+
+/* apriltag_detector_detect() is not reentrant for one detector (shared worker pool, timing
+ * profile, and here the scratch copy): callers serialise per TpDetector. */
+gboolean
+tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
+    int stride, GArray *out, int *n_border_dropped, GError **error)
+{
+  int n_dropped = 0;
+  guint8 *buf = (guint8 *) data;
+
+  g_return_val_if_fail (det != NULL && out != NULL, FALSE);
+  g_return_val_if_fail (g_array_get_element_size (out) == sizeof (TpDetection), FALSE);
+
+  g_array_set_size (out, 0);
+  if (n_border_dropped)
+    *n_border_dropped = 0;
+
+  if (data == NULL) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "detect: no image data");
+    return FALSE;
+  }
+  if (width < TP_DETECT_MIN_SIZE || height < TP_DETECT_MIN_SIZE) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "detect: image %d×%d px is smaller than %d×%d", width, height,
+        TP_DETECT_MIN_SIZE, TP_DETECT_MIN_SIZE);
+    return FALSE;
+  }
+  if (stride < width) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "detect: stride %d is smaller than the width %d", stride, width);
+    return FALSE;
+  }
+
+  if (filters_in_place (det->td)) {
+    gsize size = (gsize) stride * (height - 1) + width;
+    if (size > det->scratch_size) {
+      g_free (det->scratch);
+      det->scratch = g_malloc (size);
+      det->scratch_size = size;
+    }
+    memcpy (det->scratch, data, size);
+    buf = det->scratch;
+  }
+
+  image_u8_t im = { .width = width, .height = height, .stride = stride, .buf = buf };
+  zarray_t *found = apriltag_detector_detect (det->td, &im);
+
+  for (int i = 0; i < zarray_size (found); i++) {
+    apriltag_detection_t *ad;
+    TpDetection d;
+    gboolean near_edge = FALSE;
+
+    zarray_get (found, i, &ad);
+    if (ad->decision_margin < det->params.min_margin)
+      continue;
+    convert_detection (ad, &d);
+    near_edge = !quiet_zone_inside (&d, det->family, width, height, det->params.border_px);
+    if (near_edge) {
+      n_dropped++;
+      continue;
+    }
+    if (det->params.refine_corners)
+      refine_detection (det, data, width, height, stride, &d);
+    g_array_append_val (out, d);
+  }
+  apriltag_detections_destroy (found);
+
+  if (n_border_dropped)
+    *n_border_dropped = n_dropped;
+  return TRUE;
+}
+
+void
+tp_detector_free (TpDetector *det)
+{
+  if (det == NULL)
+    return;
+  release_detector (det);
+  g_free (det->scratch);
+  g_free (det->family_name);
+  g_free (det);
+}

@@ -1,0 +1,17 @@
+/* tp-pnp-cv.h — the OpenCV solvePnP bridge (tp-pnp-cv.cpp), internal to libtagpose. */
+#pragma once
+
+#include <tagpose/tp-pnp.h>
+
+G_BEGIN_DECLS
+
+/* Low level: the OpenCV solvers (bridge in tp-pnp-cv.cpp) on @n points @obj (n×3, object frame)
+ * seen at ideal pinhole pixels @uv (n×2, already undistorted, OpenCV convention) by camera
+ * matrix @K (row-major). For TP_SOLVER_IPPE_SQUARE @obj must be a square tag's corners
+ * (tp_tag_corner_local order). @out receives object -> camera. @ambiguity (may be NULL) receives
+ * err(best)/err(second) for two-solution solvers, else 0. OpenCV exceptions become errors;
+ * TP_SOLVER_APRILTAG is not an OpenCV solver and fails. */
+gboolean tp_pnp_cv_solve (TpSolver solver, const double K[9], const double *obj,
+    const double *uv, int n, TpPose *out, double *ambiguity, GError **error);
+
+G_END_DECLS

@@ -1,0 +1,1080 @@
+/* tp-pnp.c — PnP per tag and over the whole array; libapriltag's solver and our own
+ * N-point orthogonal iteration. The OpenCV solvers live in tp-pnp-cv.cpp. */
+#include <tagpose/tp-pnp.h>
+#include "tp-pnp-cv.h"
+#include <tagpose/tp-error.h>
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <apriltag/apriltag.h>
+#include <apriltag/apriltag_pose.h>
+
+/* Orthogonal iteration hands over to Newton once an update moves no element of R by more
+ * than TP_OI_SWITCH (or after TP_OI_MAX_ITER updates); Newton stops when its step is below
+ * TP_NEWTON_TOL rad or no longer lowers the error. */
+#define TP_OI_SWITCH 1e-3
+#define TP_OI_MAX_ITER 10000
+#define TP_NEWTON_TOL 1e-12
+#define TP_NEWTON_MAX_ITER 50
+/* Object points whose thickness off their best-fit plane is below this fraction of their
+ * extent are seeded by a homography; thicker sets by the per-tag median pose. */
+#define TP_PLANAR_FLATNESS 1e-2
+
+static const char *const tp_solver_names[TP_SOLVER_COUNT] = {
+  "apriltag", "sqpnp", "epnp", "ippe", "ippe-square", "iterative",
+};
+
+const char *
+tp_solver_name (TpSolver s)
+{
+  if ((int) s < 0 || s >= TP_SOLVER_COUNT)
+    return "(invalid)";
+  return tp_solver_names[s];
+}
+
+gboolean
+tp_solver_from_name (const char *name, TpSolver *out)
+{
+  if (name == NULL)
+    return FALSE;
+  for (int i = 0; i < TP_SOLVER_COUNT; i++)
+    if (strcmp (tp_solver_names[i], name) == 0) {
+      *out = (TpSolver) i;
+      return TRUE;
+    }
+  return FALSE;
+}
+
+void
+tp_joint_params_init (TpJointParams *p)
+{
+  p->reject_px = 1.0;
+  p->reject_factor = 5.0;
+  p->max_rounds = 3;
+}
+
+double
+tp_reprojection_rms (const TpCamera *cam, const TpPose *pose,
+    const double *obj, const double *uv, int n)
+{
+  double sum = 0.0;
+
+  if (n <= 0)
+    return 0.0;
+  for (int i = 0; i < n; i++) {
+    double p[2];
+    tp_camera_project (cam, pose, obj + 3 * i, 1, p);
+    if (!isfinite (p[0]) || !isfinite (p[1]))
+      return INFINITY;
+    sum += (p[0] - uv[2 * i]) * (p[0] - uv[2 * i]) + (p[1] - uv[2 * i + 1]) * (p[1] - uv[2 * i + 1]);
+  }
+  return sqrt (sum / n);
+}
+
+/* ---- small dense linear algebra ---------------------------------------------------------- */
+
+/* Solves A·x = b in place (A n×n row-major, destroyed; b becomes x) by Gaussian elimination
+ * with partial pivoting. FALSE if A is singular to working precision. */
+static gboolean
+solve_linear (double *A, double *b, int n)
+{
+  double scale = 0.0;
+  for (int i = 0; i < n * n; i++)
+    scale = MAX (scale, fabs (A[i]));
+  if (!(scale > 0.0))
+    return FALSE;
+
+  for (int c = 0; c < n; c++) {
+    int piv = c;
+    for (int r = c + 1; r < n; r++)
+      if (fabs (A[r * n + c]) > fabs (A[piv * n + c]))
+        piv = r;
+    if (fabs (A[piv * n + c]) <= 1e-14 * scale)
+      return FALSE;
+    if (piv != c) {
+      for (int k = 0; k < n; k++) {
+        double tmp = A[c * n + k];
+        A[c * n + k] = A[piv * n + k];
+        A[piv * n + k] = tmp;
+      }
+      double tmp = b[c];
+      b[c] = b[piv];
+      b[piv] = tmp;
+    }
+    for (int r = c + 1; r < n; r++) {
+      double f = A[r * n + c] / A[c * n + c];
+      for (int k = c; k < n; k++)
+        A[r * n + k] -= f * A[c * n + k];
+      b[r] -= f * b[c];
+    }
+  }
+  for (int r = n - 1; r >= 0; r--) {
+    double s = b[r];
+    for (int k = r + 1; k < n; k++)
+      s -= A[r * n + k] * b[k];
+    b[r] = s / A[r * n + r];
+  }
+  return TRUE;
+}
+
+/* Eigen-decomposition of the symmetric n×n matrix @A (n <= 9, destroyed) by cyclic Jacobi.
+ * @evals ascending; column j of @evecs (row-major n×n) is the eigenvector of evals[j]. */
+static void
+sym_eigen (double *A, int n, double *evals, double *evecs)
+{
+  for (int i = 0; i < n * n; i++)
+    evecs[i] = (i / n == i % n) ? 1.0 : 0.0;
+
+  for (int sweep = 0; sweep < 100; sweep++) {
+    double off = 0.0, diag = 0.0;
+    for (int p = 0; p < n; p++) {
+      diag += A[p * n + p] * A[p * n + p];
+      for (int q = p + 1; q < n; q++)
+        off += A[p * n + q] * A[p * n + q];
+    }
+    if (off <= 1e-32 * diag || off == 0.0)
+      break;
+    for (int p = 0; p < n; p++)
+      for (int q = p + 1; q < n; q++) {
+        double apq = A[p * n + q];
+        if (apq == 0.0)
+          continue;
+        double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
+        double t = (theta >= 0 ? 1.0 : -1.0) / (fabs (theta) + sqrt (theta * theta + 1.0));
+        double c = 1.0 / sqrt (t * t + 1.0), s = t * c;
+        for (int k = 0; k < n; k++) {
+          double akp = A[k * n + p], akq = A[k * n + q];
+          A[k * n + p] = c * akp - s * akq;
+          A[k * n + q] = s * akp + c * akq;
+        }
+        for (int k = 0; k < n; k++) {
+          double apk = A[p * n + k], aqk = A[q * n + k];
+          A[p * n + k] = c * apk - s * aqk;
+          A[q * n + k] = s * apk + c * aqk;
+        }
+        for (int k = 0; k < n; k++) {
+          double vkp = evecs[k * n + p], vkq = evecs[k * n + q];
+          evecs[k * n + p] = c * vkp - s * vkq;
+          evecs[k * n + q] = s * vkp + c * vkq;
+        }
+      }
+  }
+
+  /* Sort ascending (selection sort; n is tiny). */
+  for (int i = 0; i < n; i++)
+    evals[i] = A[i * n + i];
+  for (int i = 0; i < n; i++) {
+    int m = i;
+    for (int j = i + 1; j < n; j++)
+      if (evals[j] < evals[m])
+        m = j;
+    if (m == i)
+      continue;
+    double tmp = evals[i];
+    evals[i] = evals[m];
+    evals[m] = tmp;
+    for (int k = 0; k < n; k++) {
+      tmp = evecs[k * n + i];
+      evecs[k * n + i] = evecs[k * n + m];
+      evecs[k * n + m] = tmp;
+    }
+  }
+}
+
+/* The rotation R maximising sum_i b_i·(R a_i) for centred point sets (Horn 1987, unit
+ * quaternions): always a proper rotation, also for coplanar points. */
+static void
+absolute_orientation (const double *a, const double *b, int n, double R[9])
+{
+  double S[9] = { 0 }, N[16], evals[4], evecs[16], q[4];
+
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < 3; j++)
+      for (int k = 0; k < 3; k++)
+        S[3 * j + k] += a[3 * i + j] * b[3 * i + k];
+
+  double sxx = S[0], sxy = S[1], sxz = S[2], syx = S[3], syy = S[4], syz = S[5];
+  double szx = S[6], szy = S[7], szz = S[8];
+  double Nm[16] = {
+    sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,
+    syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,
+    szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,
+    sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz,
+  };
+  memcpy (N, Nm, sizeof N);
+  sym_eigen (N, 4, evals, evecs);
+  for (int i = 0; i < 4; i++)
+    q[i] = evecs[4 * i + 3];
+  tp_rot_from_quat (q, R);
+}
+
+static void
+cross3 (const double a[3], const double b[3], double out[3])
+{
+  out[0] = a[1] * b[2] - a[2] * b[1];
+  out[1] = a[2] * b[0] - a[0] * b[2];
+  out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static double
+norm3 (const double a[3])
+{
+  return sqrt (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+}
+
+/* ---- geometry helpers -------------------------------------------------------------------- */
+
+/* TRUE when the 4 corners are finite and form a strictly convex quadrilateral. */
+static gboolean
+quad_is_valid (const double c[4][2])
+{
+  int sign = 0;
+  for (int i = 0; i < 4; i++) {
+    if (!isfinite (c[i][0]) || !isfinite (c[i][1]))
+      return FALSE;
+  }
+  for (int i = 0; i < 4; i++) {
+    const double *p0 = c[i], *p1 = c[(i + 1) % 4], *p2 = c[(i + 2) % 4];
+    double z = (p1[0] - p0[0]) * (p2[1] - p1[1]) - (p1[1] - p0[1]) * (p2[0] - p1[0]);
+    int s = z > 0 ? 1 : (z < 0 ? -1 : 0);
+    if (s == 0 || (sign != 0 && s != sign))
+      return FALSE;
+    sign = s;
+  }
+  return TRUE;
+}
+
+/* Intersection of the diagonals: the image of the tag centre under any homography. */
+static void
+quad_center (const double c[4][2], double out[2])
+{
+  double d1[2] = { c[2][0] - c[0][0], c[2][1] - c[0][1] };
+  double d2[2] = { c[3][0] - c[1][0], c[3][1] - c[1][1] };
+  double den = d1[0] * d2[1] - d1[1] * d2[0];
+  double s = ((c[1][0] - c[0][0]) * d2[1] - (c[1][1] - c[0][1]) * d2[0]) / den;
+  out[0] = c[0][0] + s * d1[0];
+  out[1] = c[0][1] + s * d1[1];
+}
+
+/* Exact homography (row-major, H[8] = 1) from libapriltag's tag square — corner i at
+ * (-1, 1), (1, 1), (1, -1), (-1, -1) — to the pixels @uv, as libapriltag's det->H. */
+static gboolean
+homography_from_square (const double uv[4][2], double H[9])
+{
+  static const double sq[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
+  double A[64] = { 0 }, b[8];
+
+  for (int i = 0; i < 4; i++) {
+    double X = sq[i][0], Y = sq[i][1], u = uv[i][0], v = uv[i][1];
+    double *r0 = A + 16 * i, *r1 = r0 + 8;
+    r0[0] = X; r0[1] = Y; r0[2] = 1; r0[6] = -u * X; r0[7] = -u * Y;
+    r1[3] = X; r1[4] = Y; r1[5] = 1; r1[6] = -v * X; r1[7] = -v * Y;
+    b[2 * i] = u;
+    b[2 * i + 1] = v;
+  }
+  if (!solve_linear (A, b, 8))
+    return FALSE;
+  memcpy (H, b, sizeof b);
+  H[8] = 1.0;
+  return TRUE;
+}
+
+/* Pixel -> normalised ray (x, y); skew is ignored, as in the camera model and OpenCV. */
+static void
+pixel_to_ray (const double K[9], const double uv[2], double ray[2])
+{
+  ray[0] = (uv[0] - K[2]) / K[0];
+  ray[1] = (uv[1] - K[5]) / K[4];
+}
+
+static gboolean
+pose_is_finite (const TpPose *p)
+{
+  for (int i = 0; i < 9; i++)
+    if (!isfinite (p->R[i]))
+      return FALSE;
+  return isfinite (p->t[0]) && isfinite (p->t[1]) && isfinite (p->t[2]);
+}
+
+/* ---- libapriltag per tag ----------------------------------------------------------------- */
+
+/* libapriltag's estimate_tag_pose (homography init, orthogonal iteration, Schweighofer–Pinz
+ * second minimum, best kept) on one tag. Its frame is ours: x right, y down, z into the tag,
+ * corners as tp_tag_corner_local. */
+static gboolean
+solve_tag_apriltag (const double K[9], double size, const double uv[4][2], TpPose *out,
+    GError **error)
+{
+  apriltag_detection_t det;
+  double H[9];
+
+  memset (&det, 0, sizeof det);
+  /* Its pixel origin does not matter as long as cx, cy use the same one: OpenCV's here. */
+  memcpy (det.p, uv, sizeof det.p);
+  if (!homography_from_square (det.p, H)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "solver apriltag: the corners do not define a homography");
+    return FALSE;
+  }
+  quad_center (det.p, det.c);
+
+  matd_t *Hm = malloc (sizeof (matd_t) + 9 * sizeof (double));
+  Hm->nrows = 3;
+  Hm->ncols = 3;
+  memcpy (Hm->data, H, sizeof H);
+  det.H = Hm;
+
+  apriltag_detection_info_t info = {
+    .det = &det, .tagsize = size, .fx = K[0], .fy = K[4], .cx = K[2], .cy = K[5],
+  };
+  apriltag_pose_t pose;
+  estimate_tag_pose (&info, &pose);
+  memcpy (out->R, pose.R->data, sizeof out->R);
+  memcpy (out->t, pose.t->data, sizeof out->t);
+  free (pose.R);
+  free (pose.t);
+  free (Hm);
+
+  if (!pose_is_finite (out)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "solver apriltag: no finite pose");
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* ---- N-point orthogonal iteration (Lu, Hager, Mjolsness 2000) ------------------------------ */
+
+/* Object-space collinearity error of n points on their rays: e_i = (I - V_i)(R p_i + t), V_i the
+ * projector on ray i. With the optimal translation substituted, t(R) = T·vec(R) (row-major). */
+typedef struct {
+  const double *obj;   /* n×3, borrowed */
+  int n;
+  double *V;           /* n 3×3 projectors */
+  double *pc;          /* n×3 centred object points */
+  double T[27];        /* 3×9 */
+} OiProblem;
+
+static gboolean
+oi_problem_init (OiProblem *pb, const double *obj, const double *rays, int n)
+{
+  double M1[9], W[27] = { 0 }, pmean[3] = { 0 };
+
+  pb->obj = obj;
+  pb->n = n;
+  pb->V = g_new (double, 9 * n);
+  pb->pc = g_new (double, 3 * n);
+  for (int j = 0; j < 9; j++)
+    M1[j] = j / 3 == j % 3 ? 1.0 : 0.0;
+  for (int i = 0; i < n; i++) {
+    const double v[3] = { rays[2 * i], rays[2 * i + 1], 1.0 }, *p = obj + 3 * i;
+    double vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2], *Vi = pb->V + 9 * i;
+    for (int j = 0; j < 9; j++) {
+      Vi[j] = v[j / 3] * v[j % 3] / vv;
+      M1[j] -= Vi[j] / n;
+    }
+    /* W = mean((V_i - I)·P_i), P_i·vec(R) = R·p_i. */
+    for (int a = 0; a < 3; a++)
+      for (int j = 0; j < 3; j++)
+        for (int k = 0; k < 3; k++)
+          W[9 * a + 3 * j + k] += (Vi[3 * a + j] - (a == j)) * p[k] / n;
+    for (int j = 0; j < 3; j++)
+      pmean[j] += p[j] / n;
+  }
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < 3; j++)
+      pb->pc[3 * i + j] = obj[3 * i + j] - pmean[j];
+
+  /* T = (I - mean V)^-1 · W, column by column. */
+  for (int c = 0; c < 9; c++) {
+    double A[9], x[3] = { W[c], W[9 + c], W[18 + c] };
+    memcpy (A, M1, sizeof A);
+    if (!solve_linear (A, x, 3))
+      return FALSE;
+    for (int a = 0; a < 3; a++)
+      pb->T[9 * a + c] = x[a];
+  }
+  return TRUE;
+}
+
+static void
+oi_problem_clear (OiProblem *pb)
+{
+  g_free (pb->V);
+  g_free (pb->pc);
+}
+
+static void
+oi_translation (const OiProblem *pb, const double R[9], double t[3])
+{
+  for (int a = 0; a < 3; a++) {
+    t[a] = 0.0;
+    for (int c = 0; c < 9; c++)
+      t[a] += pb->T[9 * a + c] * R[c];
+  }
+}
+
+/* x - V·x, the component of @x off the ray of projector @V. */
+static void
+off_ray (const double V[9], const double x[3], double out[3])
+{
+  for (int a = 0; a < 3; a++)
+    out[a] = x[a] - (V[3 * a] * x[0] + V[3 * a + 1] * x[1] + V[3 * a + 2] * x[2]);
+}
+
+/* The object-space error sum_i |e_i|^2 at rotation @R (and t(R)). */
+static double
+oi_error (const OiProblem *pb, const double R[9])
+{
+  double t[3], E = 0.0;
+  oi_translation (pb, R, t);
+  for (int i = 0; i < pb->n; i++) {
+    double x[3], e[3];
+    tp_rot_apply (R, pb->obj + 3 * i, x);
+    for (int a = 0; a < 3; a++)
+      x[a] += t[a];
+    off_ray (pb->V + 9 * i, x, e);
+    E += e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+  }
+  return E;
+}
+
+static void
+mat3_mul (const double A[9], const double B[9], double out[9])
+{
+  double C[9];
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++)
+      C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+  memcpy (out, C, sizeof C);
+}
+
+/* One orthogonal-iteration update of @R: project the points on their rays, then the best
+ * rotation onto those projections. Returns the largest change of an element of R. */
+static double
+oi_step (const OiProblem *pb, double R[9], double *q)
+{
+  double t[3], qmean[3] = { 0 }, Rn[9], dR = 0.0;
+  int n = pb->n;
+
+  oi_translation (pb, R, t);
+  for (int i = 0; i < n; i++) {
+    const double *Vi = pb->V + 9 * i;
+    double x[3];
+    tp_rot_apply (R, pb->obj + 3 * i, x);
+    for (int a = 0; a < 3; a++)
+      x[a] += t[a];
+    for (int a = 0; a < 3; a++) {
+      q[3 * i + a] = Vi[3 * a] * x[0] + Vi[3 * a + 1] * x[1] + Vi[3 * a + 2] * x[2];
+      qmean[a] += q[3 * i + a] / n;
+    }
+  }
+  for (int i = 0; i < n; i++)
+    for (int a = 0; a < 3; a++)
+      q[3 * i + a] -= qmean[a];
+  absolute_orientation (pb->pc, q, n, Rn);
+  for (int j = 0; j < 9; j++)
+    dR = MAX (dR, fabs (Rn[j] - R[j]));
+  memcpy (R, Rn, sizeof Rn);
+  return dR;
+}
+
+/* Tries R <- Rot(w)·R; keeps it if it lowers the error @E. */
+static gboolean
+try_rotation_step (const OiProblem *pb, const double w[3], double R[9], double *E)
+{
+  double Rw[9], Rn[9], En;
+
+  tp_rot_from_rvec (w, Rw);
+  mat3_mul (Rw, R, Rn);
+  En = oi_error (pb, Rn);
+  if (!(En < *E))
+    return FALSE;
+  memcpy (R, Rn, sizeof Rn);
+  *E = En;
+  return TRUE;
+}
+
+/* One (damped) Newton step on the object-space error over R <- Rot(w)·R (t = t(R) throughout).
+ * With residuals r(w) = e(Rot(w)·R): gradient sum J^T e, Hessian sum (J^T J + e·d²e), where
+ * dRot/dw_k = [e_k]× and d²Rot/dw_k dw_l = ([e_k]×[e_l]× + [e_l]×[e_k]×)/2 at w = 0.
+ * Returns |w| of the step taken, or 0 when no step lowers the error. */
+static double
+newton_step (const OiProblem *pb, double R[9], double *E)
+{
+  static const double gen[3][9] = {   /* [e_k]× */
+    { 0, 0, 0, 0, 0, -1, 0, 1, 0 },
+    { 0, 0, 1, 0, 0, 0, -1, 0, 0 },
+    { 0, -1, 0, 1, 0, 0, 0, 0, 0 },
+  };
+  double GR[3][9], SR[9][9], dt[3][3], d2t[9][3], t[3];
+  double JJ[9] = { 0 }, ES[9] = { 0 }, g[3] = { 0 };
+
+  oi_translation (pb, R, t);
+  for (int k = 0; k < 3; k++) {
+    mat3_mul (gen[k], R, GR[k]);
+    oi_translation (pb, GR[k], dt[k]);   /* dt/dw_k = T·vec([e_k]× R) */
+  }
+  for (int k = 0; k < 3; k++)
+    for (int l = 0; l < 3; l++) {
+      double a[9], b[9];
+      mat3_mul (gen[k], GR[l], a);
+      mat3_mul (gen[l], GR[k], b);
+      for (int j = 0; j < 9; j++)
+        SR[3 * k + l][j] = 0.5 * (a[j] + b[j]);
+      oi_translation (pb, SR[3 * k + l], d2t[3 * k + l]);
+    }
+
+  for (int i = 0; i < pb->n; i++) {
+    const double *Vi = pb->V + 9 * i, *p = pb->obj + 3 * i;
+    double x[3], e[3], J[3][3];
+    for (int k = 0; k < 3; k++) {
+      double d[3];
+      tp_rot_apply (GR[k], p, d);
+      for (int a = 0; a < 3; a++)
+        d[a] += dt[k][a];
+      off_ray (Vi, d, J[k]);
+    }
+    tp_rot_apply (R, p, x);
+    for (int a = 0; a < 3; a++)
+      x[a] += t[a];
+    off_ray (Vi, x, e);
+    for (int k = 0; k < 3; k++) {
+      g[k] += J[k][0] * e[0] + J[k][1] * e[1] + J[k][2] * e[2];
+      for (int l = 0; l < 3; l++) {
+        double s[3];
+        JJ[3 * k + l] += J[k][0] * J[l][0] + J[k][1] * J[l][1] + J[k][2] * J[l][2];
+        /* e is already off the ray, so e·(I - V)·y = e·y. */
+        tp_rot_apply (SR[3 * k + l], p, s);
+        ES[3 * k + l] += e[0] * (s[0] + d2t[3 * k + l][0]) + e[1] * (s[1] + d2t[3 * k + l][1])
+            + e[2] * (s[2] + d2t[3 * k + l][2]);
+      }
+    }
+  }
+
+  /* Levenberg–Marquardt safeguard: where the Hessian is indefinite (far from the minimum, with
+   * large residuals) or the step overshoots, damp it towards gradient descent until it helps. */
+  double max_diag = MAX (MAX (JJ[0] + ES[0], JJ[4] + ES[4]), JJ[8] + ES[8]), mu = 0.0;
+  for (int attempt = 0; attempt < 12; attempt++) {
+    double H[9], w[3] = { -g[0], -g[1], -g[2] };
+    for (int j = 0; j < 9; j++)
+      H[j] = JJ[j] + ES[j] + (j % 4 == 0 ? mu : 0.0);
+    if (solve_linear (H, w, 3) && g[0] * w[0] + g[1] * w[1] + g[2] * w[2] < 0
+        && try_rotation_step (pb, w, R, E))
+      return norm3 (w);
+    mu = mu == 0.0 ? 1e-6 * fabs (max_diag) : 10 * mu;
+  }
+  return 0.0;
+}
+
+/* Minimises the object-space error from the rotation of @pose; @pose receives the result.
+ * Orthogonal iteration converges globally but only linearly, and slowly (thousands of updates)
+ * when the view is nearly affine as with a long lens; so once its updates are small, Newton
+ * steps on the same error finish the job. FALSE if the rays are degenerate. */
+static gboolean
+orthogonal_iteration (const double *obj, const double *rays, int n, TpPose *pose)
+{
+  OiProblem pb;
+  double *q = g_new (double, 3 * n), E;
+  gboolean ok = oi_problem_init (&pb, obj, rays, n);
+
+  for (int iter = 0; ok && iter < TP_OI_MAX_ITER; iter++)
+    if (oi_step (&pb, pose->R, q) < TP_OI_SWITCH)
+      break;
+  if (ok) {
+    E = oi_error (&pb, pose->R);
+    for (int iter = 0; iter < TP_NEWTON_MAX_ITER; iter++)
+      if (newton_step (&pb, pose->R, &E) < TP_NEWTON_TOL)
+        break;
+    oi_translation (&pb, pose->R, pose->t);
+  }
+  oi_problem_clear (&pb);
+  g_free (q);
+  return ok;
+}
+
+/* ---- seeds for the joint orthogonal iteration -------------------------------------------- */
+
+/* Best-fit plane of @n points: centroid @c, rows of @B = in-plane axes e1, e2 and normal
+ * e1 × e2; returns the thickness / extent ratio (0 for coplanar points). */
+static double
+plane_fit (const double *obj, int n, double c[3], double B[9])
+{
+  double C[9] = { 0 }, evals[3], evecs[9];
+
+  c[0] = c[1] = c[2] = 0.0;
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < 3; j++)
+      c[j] += obj[3 * i + j] / n;
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < 3; j++)
+      for (int k = 0; k < 3; k++)
+        C[3 * j + k] += (obj[3 * i + j] - c[j]) * (obj[3 * i + k] - c[k]);
+  sym_eigen (C, 3, evals, evecs);
+  for (int j = 0; j < 3; j++) {
+    B[j] = evecs[3 * j + 2];
+    B[3 + j] = evecs[3 * j + 1];
+  }
+  cross3 (B, B + 3, B + 6);
+  return evals[2] > 0 ? sqrt (MAX (evals[0], 0.0) / evals[2]) : 0.0;
+}
+
+/* Pose of coplanar points from the DLT homography (Hartley-normalised) between their plane
+ * coordinates and their rays: H ~ [r1 r2 t]. @c and @B come from plane_fit(). */
+static gboolean
+seed_homography (const double *obj, const double *rays, int n, const double c[3],
+    const double B[9], TpPose *out)
+{
+  double AtA[81] = { 0 }, evals[9], evecs[81];
+  double *ab = g_new (double, 2 * n);
+  double so = 0.0, sr = 0.0, mx = 0.0, my = 0.0;
+
+  for (int i = 0; i < n; i++) {
+    double d[3] = { obj[3 * i] - c[0], obj[3 * i + 1] - c[1], obj[3 * i + 2] - c[2] };
+    ab[2 * i] = B[0] * d[0] + B[1] * d[1] + B[2] * d[2];
+    ab[2 * i + 1] = B[3] * d[0] + B[4] * d[1] + B[5] * d[2];
+    so += ab[2 * i] * ab[2 * i] + ab[2 * i + 1] * ab[2 * i + 1];
+    mx += rays[2 * i] / n;
+    my += rays[2 * i + 1] / n;
+  }
+  for (int i = 0; i < n; i++)
+    sr += (rays[2 * i] - mx) * (rays[2 * i] - mx) + (rays[2 * i + 1] - my) * (rays[2 * i + 1] - my);
+  if (!(so > 0.0) || !(sr > 0.0)) {
+    g_free (ab);
+    return FALSE;
+  }
+  /* Scale both sets to an RMS distance of sqrt(2) from their centroids. */
+  so = sqrt (2.0 * n / so);
+  sr = sqrt (2.0 * n / sr);
+
+  for (int i = 0; i < n; i++) {
+    double X = so * ab[2 * i], Y = so * ab[2 * i + 1];
+    double x = sr * (rays[2 * i] - mx), y = sr * (rays[2 * i + 1] - my);
+    double r0[9] = { 0, 0, 0, -X, -Y, -1, y * X, y * Y, y };
+    double r1[9] = { X, Y, 1, 0, 0, 0, -x * X, -x * Y, -x };
+    for (int j = 0; j < 9; j++)
+      for (int k = 0; k < 9; k++)
+        AtA[9 * j + k] += r0[j] * r0[k] + r1[j] * r1[k];
+  }
+  g_free (ab);
+  sym_eigen (AtA, 9, evals, evecs);
+  if (!(evals[1] > 1e-12 * evals[8]))
+    return FALSE;
+
+  /* H = Tr^-1 · Hn · To with To = diag(so, so, 1), Tr^-1 = [1/sr 0 mx; 0 1/sr my; 0 0 1]. */
+  double Hn[9], H[9];
+  for (int j = 0; j < 9; j++)
+    Hn[j] = evecs[9 * j];
+  for (int col = 0; col < 3; col++) {
+    double f = col < 2 ? so : 1.0;
+    H[col] = f * (Hn[col] / sr + mx * Hn[6 + col]);
+    H[3 + col] = f * (Hn[3 + col] / sr + my * Hn[6 + col]);
+    H[6 + col] = f * Hn[6 + col];
+  }
+
+  double h1[3] = { H[0], H[3], H[6] }, h2[3] = { H[1], H[4], H[7] };
+  double lambda = 2.0 / (norm3 (h1) + norm3 (h2));
+  if (lambda * H[8] < 0)
+    lambda = -lambda;   /* the plane lies in front of the camera */
+  double r1[3], r2[3], r3[3], t[3], Rp[9];
+  for (int j = 0; j < 3; j++) {
+    r1[j] = lambda * h1[j];
+    r2[j] = lambda * h2[j];
+    t[j] = lambda * H[3 * j + 2];
+  }
+  cross3 (r1, r2, r3);
+  for (int j = 0; j < 3; j++) {
+    Rp[3 * j] = r1[j];
+    Rp[3 * j + 1] = r2[j];
+    Rp[3 * j + 2] = r3[j];
+  }
+  tp_rot_orthonormalize (Rp);
+
+  /* X_cam = Rp·B·(X - c) + t. */
+  for (int j = 0; j < 3; j++)
+    for (int k = 0; k < 3; k++)
+      out->R[3 * j + k] = Rp[3 * j] * B[k] + Rp[3 * j + 1] * B[3 + k] + Rp[3 * j + 2] * B[6 + k];
+  double Rc[3];
+  tp_rot_apply (out->R, c, Rc);
+  for (int j = 0; j < 3; j++)
+    out->t[j] = t[j] - Rc[j];
+  return pose_is_finite (out);
+}
+
+/* ---- per tag ----------------------------------------------------------------------------- */
+
+static gboolean
+check_solver (TpSolver solver, GError **error)
+{
+  if ((int) solver < 0 || solver >= TP_SOLVER_COUNT) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "solver: %d is not a solver", solver);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* Undistorts the 4 corners of tag @id into @uv and checks they form a convex quadrilateral. */
+static gboolean
+undistort_quad (const TpCamera *cam, int id, const double corners[4][2], double uv[4][2],
+    GError **error)
+{
+  tp_camera_undistort_points (cam, corners[0], 4, uv[0]);
+  if (!quad_is_valid (uv)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "tag %d: the corners are not a convex quadrilateral", id);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* tag_in_camera of one tag from its undistorted corners @uv. */
+static gboolean
+solve_tag_pose (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
+    const double uv[4][2], TpPose *tag_in_camera, double *ambiguity, GError **error)
+{
+  double obj[4][3];
+
+  *ambiguity = 0.0;
+  if (solver == TP_SOLVER_APRILTAG)
+    return solve_tag_apriltag (cam->K, tag->size, uv, tag_in_camera, error);
+  for (int i = 0; i < 4; i++)
+    tp_tag_corner_local (tag->size, i, obj[i]);
+  return tp_pnp_cv_solve (solver, cam->K, obj[0], uv[0], 4, tag_in_camera, ambiguity, error);
+}
+
+static void
+array_from_tag (const TpLutTag *tag, const TpPose *tag_in_camera, TpPose *array_in_camera)
+{
+  TpPose array_in_tag;
+  tp_pose_invert (&tag->tag_in_array, &array_in_tag);
+  tp_pose_compose (tag_in_camera, &array_in_tag, array_in_camera);
+}
+
+gboolean
+tp_pnp_solve_tag (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
+    const double corners[4][2], TpTagPose *out, GError **error)
+{
+  double uv[4][2], obj[4][3];
+  TpTagPose res;
+
+  g_return_val_if_fail (cam != NULL && tag != NULL && corners != NULL && out != NULL, FALSE);
+
+  if (!check_solver (solver, error) || !undistort_quad (cam, tag->id, corners, uv, error))
+    return FALSE;
+  if (!solve_tag_pose (solver, cam, tag, uv, &res.tag_in_camera, &res.ambiguity, error)) {
+    g_prefix_error (error, "tag %d: ", tag->id);
+    return FALSE;
+  }
+  array_from_tag (tag, &res.tag_in_camera, &res.array_in_camera);
+  for (int i = 0; i < 4; i++)
+    tp_tag_corner_local (tag->size, i, obj[i]);
+  res.tag_id = tag->id;
+  res.rms_px = tp_reprojection_rms (cam, &res.tag_in_camera, obj[0], corners[0], 4);
+  quad_center (corners, res.center_px);
+  res.weight = tag->weight;
+  *out = res;
+  return TRUE;
+}
+
+/* ---- joint ------------------------------------------------------------------------------- */
+
+/* A detection matched to its LUT tag during a joint solve. */
+typedef struct {
+  const TpDetection *det;   /* borrowed */
+  const TpLutTag *tag;      /* borrowed */
+  double uv[4][2];          /* undistorted corners, px */
+  double rms;               /* corner RMS at the current pose, px (distorted image) */
+  gboolean active;          /* still in the solve */
+} JointTag;
+
+static int
+compare_double (const void *a, const void *b)
+{
+  double x = *(const double *) a, y = *(const double *) b;
+  return (x > y) - (x < y);
+}
+
+/* Median of @n values (sorts @v). */
+static double
+median (double *v, int n)
+{
+  qsort (v, n, sizeof *v, compare_double);
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+/* For object points far from a plane: the array pose of the tag whose per-tag (libapriltag)
+ * array pose is nearest the component-wise median translation. */
+static gboolean
+seed_tag_median (const TpCamera *cam, const JointTag *tags, int n_tags, TpPose *out,
+    GError **error)
+{
+  TpPose *poses = g_new (TpPose, n_tags);
+  double *coord = g_new (double, n_tags), med[3];
+  int n = 0, best = -1;
+  double best_d = INFINITY;
+
+  for (int i = 0; i < n_tags; i++) {
+    TpPose tag_in_camera;
+    if (!tags[i].active
+        || !solve_tag_apriltag (cam->K, tags[i].tag->size, tags[i].uv, &tag_in_camera, NULL))
+      continue;
+    array_from_tag (tags[i].tag, &tag_in_camera, &poses[n++]);
+  }
+  for (int j = 0; j < 3 && n > 0; j++) {
+    for (int i = 0; i < n; i++)
+      coord[i] = poses[i].t[j];
+    med[j] = median (coord, n);
+  }
+  for (int i = 0; i < n; i++) {
+    double d[3] = { poses[i].t[0] - med[0], poses[i].t[1] - med[1], poses[i].t[2] - med[2] };
+    if (norm3 (d) < best_d) {
+      best_d = norm3 (d);
+      best = i;
+    }
+  }
+  if (best >= 0)
+    *out = poses[best];
+  else
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "solver apriltag: no tag gives a seed pose for the joint solve");
+  g_free (poses);
+  g_free (coord);
+  return best >= 0;
+}
+
+/* Joint orthogonal iteration over the active tags, seeded by a homography when the points
+ * are (nearly) coplanar, else by the per-tag median. */
+static gboolean
+solve_joint_oi (const TpCamera *cam, const JointTag *tags, int n_tags, const double *obj,
+    const double *uv, int n, TpPose *pose, GError **error)
+{
+  double *rays = g_new (double, 2 * n), c[3], B[9];
+  gboolean ok;
+
+  for (int i = 0; i < n; i++)
+    pixel_to_ray (cam->K, uv + 2 * i, rays + 2 * i);
+  if (plane_fit (obj, n, c, B) < TP_PLANAR_FLATNESS) {
+    ok = seed_homography (obj, rays, n, c, B, pose);
+    if (!ok)
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "solver apriltag: the corners do not define a homography");
+  } else {
+    ok = seed_tag_median (cam, tags, n_tags, pose, error);
+  }
+  if (ok && (!orthogonal_iteration (obj, rays, n, pose) || !pose_is_finite (pose))) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "solver apriltag: orthogonal iteration failed on %d points", n);
+    ok = FALSE;
+  }
+  g_free (rays);
+  return ok;
+}
+
+/* Solves the pose over all active tags. */
+static gboolean
+solve_active (TpSolver solver, const TpCamera *cam, const JointTag *tags, int n_tags,
+    TpPose *pose, GError **error)
+{
+  double *obj = g_new (double, 12 * n_tags), *uv = g_new (double, 8 * n_tags);
+  int n = 0;
+  gboolean ok;
+
+  for (int i = 0; i < n_tags; i++) {
+    if (!tags[i].active)
+      continue;
+    memcpy (obj + 3 * n, tags[i].tag->corners, sizeof tags[i].tag->corners);
+    memcpy (uv + 2 * n, tags[i].uv, sizeof tags[i].uv);
+    n += 4;
+  }
+  if (solver == TP_SOLVER_APRILTAG)
+    ok = solve_joint_oi (cam, tags, n_tags, obj, uv, n, pose, error);
+  else
+    /* IPPE-square needs one square; over the array it is IPPE on all points. */
+    ok = tp_pnp_cv_solve (solver == TP_SOLVER_IPPE_SQUARE ? TP_SOLVER_IPPE : solver,
+        cam->K, obj, uv, n, pose, NULL, error);
+  g_free (obj);
+  g_free (uv);
+  return ok;
+}
+
+/* Sets the RMS of every active tag at @pose; returns their median. */
+static double
+update_rms (const TpCamera *cam, const TpPose *pose, JointTag *tags, int n_tags)
+{
+  double *rms = g_new (double, n_tags), med;
+  int n = 0;
+
+  for (int i = 0; i < n_tags; i++)
+    if (tags[i].active) {
+      tags[i].rms = tp_reprojection_rms (cam, pose, tags[i].tag->corners[0],
+          tags[i].det->corners[0], 4);
+      rms[n++] = tags[i].rms;
+    }
+  med = median (rms, n);
+  g_free (rms);
+  return med;
+}
+
+/* The pose to judge the tags by when some fit badly. The least-squares pose over all tags
+ * spreads a bad tag's error over the good ones (a 20 px shift leaves it with barely twice
+ * their RMS), so take instead the solve with one tag left out under which the other tags fit
+ * best (lowest median RMS). Needs 3 active tags; else, or if no such solve succeeds, @ref is
+ * left as it is. */
+static void
+reference_pose (TpSolver solver, const TpCamera *cam, JointTag *tags, int n_tags, TpPose *ref)
+{
+  double best = INFINITY;
+  int n_active = 0;
+
+  for (int i = 0; i < n_tags; i++)
+    n_active += tags[i].active;
+  if (n_active < 3)
+    return;
+  for (int i = 0; i < n_tags; i++) {
+    TpPose pose;
+    gboolean ok;
+    if (!tags[i].active)
+      continue;
+    tags[i].active = FALSE;
+    ok = solve_active (solver, cam, tags, n_tags, &pose, NULL);
+    if (ok) {
+      double med = update_rms (cam, &pose, tags, n_tags);
+      if (med < best) {
+        best = med;
+        *ref = pose;
+      }
+    }
+    tags[i].active = TRUE;
+  }
+}
+
+/* Rejects active tags whose RMS at @pose exceeds max(reject_px, reject_factor·median);
+ * returns how many. */
+static int
+reject_outliers (const TpCamera *cam, const TpPose *pose, const TpJointParams *params,
+    JointTag *tags, int n_tags)
+{
+  double threshold = MAX (params->reject_px,
+      params->reject_factor * update_rms (cam, pose, tags, n_tags));
+  int n_rejected = 0;
+
+  for (int i = 0; i < n_tags; i++)
+    if (tags[i].active && tags[i].rms > threshold) {
+      tags[i].active = FALSE;
+      n_rejected++;
+    }
+  return n_rejected;
+}
+
+static gboolean
+check_joint_params (const TpJointParams *p, GError **error)
+{
+  /* reject_factor >= 1 keeps at least the better half of the tags in every round. */
+  if (!(p->reject_px >= 0.0) || !(p->reject_factor >= 1.0) || p->max_rounds < 1) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "joint parameters: need reject-px >= 0, reject-factor >= 1 and max-rounds >= 1 "
+        "(got %g, %g, %d)", p->reject_px, p->reject_factor, p->max_rounds);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+gboolean
+tp_pnp_solve_joint (TpSolver solver, const TpCamera *cam, const TpLut *lut,
+    const TpJointParams *params, const TpDetection *dets, int n, TpJointPose *out,
+    gboolean *used, GError **error)
+{
+  JointTag *tags;
+  int n_tags = 0, n_rejected = 0;
+  gboolean ok = TRUE;
+  TpPose pose;
+
+  g_return_val_if_fail (cam != NULL && lut != NULL && params != NULL && out != NULL, FALSE);
+  g_return_val_if_fail (n >= 0 && (n == 0 || dets != NULL), FALSE);
+
+  if (!check_solver (solver, error) || !check_joint_params (params, error))
+    return FALSE;
+
+  tags = g_new0 (JointTag, MAX (n, 1));
+  for (int i = 0; i < n && ok; i++) {
+    const TpLutTag *tag = tp_lut_find (lut, dets[i].id);
+    if (tag == NULL)
+      continue;
+    tags[n_tags].det = &dets[i];
+    tags[n_tags].tag = tag;
+    tags[n_tags].active = TRUE;
+    ok = undistort_quad (cam, tag->id, dets[i].corners, tags[n_tags].uv, error);
+    n_tags++;
+  }
+  if (ok && n_tags == 0) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND,
+        "joint solve: none of the %d detections is a tag of the LUT", n);
+    ok = FALSE;
+  }
+
+  /* Solve; if some tag fits worse than reject_px, judge all by a reference pose that no single
+   * tag can drag, reject, solve again. */
+  for (int round = 0; ok; round++) {
+    double worst = 0.0;
+    TpPose ref;
+    ok = solve_active (solver, cam, tags, n_tags, &pose, error);
+    if (!ok)
+      break;
+    update_rms (cam, &pose, tags, n_tags);
+    for (int i = 0; i < n_tags; i++)
+      if (tags[i].active)
+        worst = MAX (worst, tags[i].rms);
+    if (round == params->max_rounds || worst <= params->reject_px)
+      break;
+    ref = pose;
+    reference_pose (solver, cam, tags, n_tags, &ref);
+    int r = reject_outliers (cam, &ref, params, tags, n_tags);
+    if (r == 0)
+      break;
+    n_rejected += r;
+  }
+
+  if (ok) {
+    double sum_sq = 0.0;
+    int n_used = 0;
+
+    if (used)
+      memset (used, 0, sizeof (gboolean) * n);
+    for (int i = 0; i < n_tags; i++) {
+      if (!tags[i].active)
+        continue;
+      /* Every tag has 4 corners: the RMS over all corners is that over the tags' RMS. */
+      sum_sq += tags[i].rms * tags[i].rms;
+      n_used++;
+      if (used)
+        used[tags[i].det - dets] = TRUE;
+    }
+    out->array_in_camera = pose;
+    out->rms_px = sqrt (sum_sq / n_used);
+    out->n_used = n_used;
+    out->n_rejected = n_rejected;
+  }
+  g_free (tags);
+  return ok;
+}
+
+gboolean
+tp_pnp_solve_points (TpSolver solver, const TpCamera *cam, const double *obj, const double *uv,
+    int n, TpPose *out, GError **error)
+{
+  double *ideal;
+  gboolean ok;
+
+  g_return_val_if_fail (cam != NULL && obj != NULL && uv != NULL && out != NULL, FALSE);
+  if (n < 4) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "a pose needs at least 4 points (got %d)", n);
+    return FALSE;
+  }
+  ideal = g_new (double, 2 * n);
+  tp_camera_undistort_points (cam, uv, n, ideal);
+  ok = tp_pnp_cv_solve (solver, cam->K, obj, ideal, n, out, NULL, error);
+  g_free (ideal);
+  return ok;
+}

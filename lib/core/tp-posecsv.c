@@ -1,0 +1,288 @@
+/* tp-posecsv.c — the pose table: CSV and JSON-lines rows, CSV loader. */
+#include <tagpose/tp-posecsv.h>
+#include <tagpose/tp-error.h>
+
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
+#define N_COLUMNS 15
+
+/* Column indices of the header below. */
+enum {
+  COL_FRAME, COL_PTS, COL_USED, COL_REJECTED,
+  COL_X, COL_Y, COL_Z, COL_RX, COL_RY, COL_RZ, COL_QW, COL_QX, COL_QY, COL_QZ,
+  COL_RMS,
+};
+
+static const char *const column_names[N_COLUMNS] = {
+  "frame", "pts_ns", "tags_used", "tags_rejected",
+  "x", "y", "z", "rx", "ry", "rz", "qw", "qx", "qy", "qz", "rms_px",
+};
+
+/* Fixed decimals keep the resolution independent of magnitude: 1e-9 length units (a picometre
+ * in mm) and 1e-9 degrees; 1e-12 in the quaternion is ~1e-10 degrees. */
+#define FMT_LENGTH "%.9f"
+#define FMT_DEGREES "%.9f"
+#define FMT_QUAT "%.12f"
+#define FMT_RMS "%.6f"
+
+const char *
+tp_pose_csv_header (void)
+{
+  return "frame,pts_ns,tags_used,tags_rejected,x,y,z,rx,ry,rz,qw,qx,qy,qz,rms_px";
+}
+
+/* @v printed with @fmt (locale-independent), or NULL (an empty field) when not finite. A value
+ * that rounds to zero is printed without its sign. */
+static char *
+format_number (const char *fmt, double v)
+{
+  char buf[400];   /* fits "%.12f" of any finite double (up to 309 integer digits) */
+
+  if (!isfinite (v))
+    return NULL;
+  g_ascii_formatd (buf, sizeof buf, fmt, v);
+  if (buf[0] == '-' && strspn (buf + 1, "0.") == strlen (buf + 1))
+    return g_strdup (buf + 1);
+  return g_strdup (buf);
+}
+
+/* The 15 fields of @row in column order, newly allocated; NULL for an empty field (no pose,
+ * no timestamp, unknown RMS). Free with release_fields(). */
+static void
+row_fields (const TpPoseRow *row, char *fields[N_COLUMNS])
+{
+  memset (fields, 0, N_COLUMNS * sizeof fields[0]);
+  fields[COL_FRAME] = g_strdup_printf ("%" G_GUINT64_FORMAT, row->frame);
+  if (row->pts_ns >= 0)
+    fields[COL_PTS] = g_strdup_printf ("%" G_GINT64_FORMAT, row->pts_ns);
+  fields[COL_USED] = g_strdup_printf ("%d", row->tags_used);
+  fields[COL_REJECTED] = g_strdup_printf ("%d", row->tags_rejected);
+  if (row->valid) {
+    double euler[3], q[4];
+    tp_pose_to_xyz_euler_deg (&row->pose, NULL, euler);
+    tp_rot_to_quat (row->pose.R, q);
+    for (int i = 0; i < 3; i++) {
+      fields[COL_X + i] = format_number (FMT_LENGTH, row->pose.t[i]);
+      fields[COL_RX + i] = format_number (FMT_DEGREES, euler[i]);
+    }
+    for (int i = 0; i < 4; i++)
+      fields[COL_QW + i] = format_number (FMT_QUAT, q[i]);
+  }
+  fields[COL_RMS] = format_number (FMT_RMS, row->rms_px);
+}
+
+static void
+release_fields (char *fields[N_COLUMNS])
+{
+  for (int i = 0; i < N_COLUMNS; i++)
+    g_free (fields[i]);
+}
+
+void
+tp_pose_row_to_csv (const TpPoseRow *row, GString *out)
+{
+  char *fields[N_COLUMNS];
+
+  row_fields (row, fields);
+  for (int i = 0; i < N_COLUMNS; i++) {
+    if (i > 0)
+      g_string_append_c (out, ',');
+    if (fields[i] != NULL)
+      g_string_append (out, fields[i]);
+  }
+  g_string_append_c (out, '\n');
+  release_fields (fields);
+}
+
+void
+tp_pose_row_to_json (const TpPoseRow *row, GString *out)
+{
+  char *fields[N_COLUMNS];
+
+  row_fields (row, fields);
+  g_string_append_c (out, '{');
+  for (int i = 0; i < N_COLUMNS; i++)
+    g_string_append_printf (out, "%s\"%s\":%s", i > 0 ? "," : "", column_names[i],
+        fields[i] != NULL ? fields[i] : "null");
+  g_string_append (out, "}\n");
+  release_fields (fields);
+}
+
+/* Context of the parse error messages "FILE:LINE: ...". */
+typedef struct {
+  const char *path;
+  guint line;
+} ParsePos;
+
+static gboolean G_GNUC_PRINTF (3, 4)
+parse_fail (const ParsePos *pos, GError **error, const char *fmt, ...)
+{
+  va_list args;
+  char *what;
+
+  va_start (args, fmt);
+  what = g_strdup_vprintf (fmt, args);
+  va_end (args);
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s:%u: %s", pos->path, pos->line, what);
+  g_free (what);
+  return FALSE;
+}
+
+static gboolean
+parse_frame (const ParsePos *pos, const char *s, guint64 *out, GError **error)
+{
+  if (!g_ascii_string_to_unsigned (s, 10, 0, G_MAXUINT64, out, NULL))
+    return parse_fail (pos, error, "frame: '%s' is not a non-negative integer", s);
+  return TRUE;
+}
+
+/* A non-negative integer of column @col, at most @max. */
+static gboolean
+parse_count (const ParsePos *pos, int col, const char *s, gint64 max, gint64 *out,
+    GError **error)
+{
+  if (!g_ascii_string_to_signed (s, 10, 0, max, out, NULL))
+    return parse_fail (pos, error, "%s: '%s' is not an integer in [0, %" G_GINT64_FORMAT "]",
+        column_names[col], s, max);
+  return TRUE;
+}
+
+static gboolean
+parse_double (const ParsePos *pos, int col, const char *s, double *out, GError **error)
+{
+  char *end = NULL;
+
+  errno = 0;
+  *out = g_ascii_strtod (s, &end);
+  if (end == s || *end != '\0' || errno == ERANGE || !isfinite (*out))
+    return parse_fail (pos, error, "%s: '%s' is not a finite number", column_names[col], s);
+  return TRUE;
+}
+
+/* Counts the non-empty fields in [first, first + n). */
+static int
+count_present (char **f, int first, int n)
+{
+  int k = 0;
+  for (int i = first; i < first + n; i++)
+    k += f[i][0] != '\0';
+  return k;
+}
+
+/* Parses the pose columns of one row into @row (valid or not). */
+static gboolean
+parse_pose (const ParsePos *pos, char **f, TpPoseRow *row, GError **error)
+{
+  int n_xyz = count_present (f, COL_X, 3), n_euler = count_present (f, COL_RX, 3);
+  int n_quat = count_present (f, COL_QW, 4);
+  double v[10];
+
+  tp_pose_identity (&row->pose);
+  row->valid = FALSE;
+  if (n_xyz + n_euler + n_quat == 0)
+    return TRUE;
+  if (n_xyz != 3)
+    return parse_fail (pos, error, "x, y, z must be all empty (no pose) or all present");
+  if (n_euler != 0 && n_euler != 3)
+    return parse_fail (pos, error, "rx, ry, rz must be all empty or all present");
+  if (n_quat != 0 && n_quat != 4)
+    return parse_fail (pos, error, "qw, qx, qy, qz must be all empty or all present");
+  if (n_euler + n_quat == 0)
+    return parse_fail (pos, error, "a pose needs rx, ry, rz or qw, qx, qy, qz");
+  for (int c = COL_X; c <= COL_QZ; c++)
+    if (f[c][0] != '\0' && !parse_double (pos, c, f[c], &v[c - COL_X], error))
+      return FALSE;
+
+  if (n_quat == 4) {
+    const double *q = &v[COL_QW - COL_X];
+    double norm = sqrt (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    /* a printed unit quaternion is off by 1e-12 at most; 1e-6 tolerates hand edits */
+    if (fabs (norm - 1.0) > 1e-6)
+      return parse_fail (pos, error, "quaternion norm %g is not 1", norm);
+    tp_rot_from_quat (q, row->pose.R);
+  } else {
+    const double *e = &v[COL_RX - COL_X];
+    tp_pose_from_xyz_euler_deg (0, 0, 0, e[0], e[1], e[2], &row->pose);
+  }
+  memcpy (row->pose.t, v, sizeof row->pose.t);
+  row->valid = TRUE;
+  return TRUE;
+}
+
+static gboolean
+parse_row (const ParsePos *pos, const char *line, TpPoseRow *row, GError **error)
+{
+  char **f = g_strsplit (line, ",", -1);
+  guint n = g_strv_length (f);
+  guint64 frame;
+  gint64 pts = -1, used, rejected;
+  gboolean ok = FALSE;
+
+  if (n != N_COLUMNS) {
+    parse_fail (pos, error, "expected %d comma-separated fields, found %u", N_COLUMNS, n);
+    goto out;
+  }
+  for (guint i = 0; i < n; i++)
+    g_strstrip (f[i]);
+
+  if (!parse_frame (pos, f[COL_FRAME], &frame, error)
+      || (f[COL_PTS][0] != '\0' && !parse_count (pos, COL_PTS, f[COL_PTS], G_MAXINT64, &pts, error))
+      || !parse_count (pos, COL_USED, f[COL_USED], G_MAXINT, &used, error)
+      || !parse_count (pos, COL_REJECTED, f[COL_REJECTED], G_MAXINT, &rejected, error))
+    goto out;
+  if (!parse_pose (pos, f, row, error))
+    goto out;
+  row->rms_px = NAN;
+  if (f[COL_RMS][0] != '\0' && !parse_double (pos, COL_RMS, f[COL_RMS], &row->rms_px, error))
+    goto out;
+
+  row->frame = frame;
+  row->pts_ns = pts;
+  row->tags_used = (int) used;
+  row->tags_rejected = (int) rejected;
+  ok = TRUE;
+out:
+  g_strfreev (f);
+  return ok;
+}
+
+GArray *
+tp_pose_csv_load (const char *path, GError **error)
+{
+  char *contents = NULL, **lines;
+  GError *io_error = NULL;
+  GArray *rows = NULL;
+  ParsePos pos = { path, 1 };
+
+  if (!g_file_get_contents (path, &contents, NULL, &io_error)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s: %s", path, io_error->message);
+    g_error_free (io_error);
+    return NULL;
+  }
+  lines = g_strsplit (contents, "\n", -1);
+  g_free (contents);
+
+  /* g_strchomp drops the '\r' of CRLF files and trailing blanks. */
+  if (lines[0] == NULL || strcmp (g_strchomp (lines[0]), tp_pose_csv_header ()) != 0) {
+    parse_fail (&pos, error, "the header is not '%s'", tp_pose_csv_header ());
+    goto out;
+  }
+  rows = g_array_new (FALSE, TRUE, sizeof (TpPoseRow));
+  for (guint i = 1; lines[i] != NULL; i++) {
+    TpPoseRow row = { 0 };
+    pos.line = i + 1;
+    if (*g_strchomp (lines[i]) == '\0')
+      continue;   /* blank lines, e.g. the end of the file */
+    if (!parse_row (&pos, lines[i], &row, error)) {
+      g_array_unref (rows);
+      rows = NULL;
+      goto out;
+    }
+    g_array_append_val (rows, row);
+  }
+out:
+  g_strfreev (lines);
+  return rows;
+}

@@ -1,0 +1,7 @@
+/* tagpose-eval.h — libtagpose-eval: judging measurements: ISO 230-2 minimal incremental
+ * motion (paper eqs. 19-23) and PNG plots (pkg-config tagpose-eval). */
+#pragma once
+
+#include <tagpose/tagpose.h>
+#include <tagpose/tp-steps.h>
+#include <tagpose/tp-plot.h>
