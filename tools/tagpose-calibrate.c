@@ -6,7 +6,7 @@
  * (cv::calibrateCamera with the paper's options, optionally a robust Ceres bundle), optionally
  * finds the image distance b from a known sensor-to-array length (eq. 17), optionally
  * estimates every tag's pose on the array (--lut-out), and prints the camera, the RMS and the
- * per-view residuals. The work is done by lib/tp-calib.c. Exits 2 on bad options or unreadable
+ * per-view residuals. The work is done by lib/setup/tp-calib.c. Exits 2 on bad options or unreadable
  * input files, 1 when the calibration or writing fails. See docs/man/tagpose-calibrate.md.
  */
 #include <math.h>

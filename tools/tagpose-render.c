@@ -3,7 +3,7 @@
  *   tagpose-render [OPTIONS] --out-dir DIR
  *
  * Writes DIR/frame-00000.png, ... and DIR/truth.csv (posesink's CSV format) with the pose of the
- * array in the camera for each frame. Poses (lib/tagpose/tp-trajectory.h): one (--pose), a list
+ * array in the camera for each frame. Poses (lib/sim/tagpose/tp-trajectory.h): one (--pose), a list
  * (--poses FILE), a staircase (--staircase) or a sine (--sine) along one axis, or random ones
  * (--random), the last three about --pose. Options take millimetres and degrees; truth.csv is
  * in the LUT's unit. Exits 2 on bad options or input, 1 when rendering or writing fails. See

@@ -11,6 +11,7 @@
 #include <string>
 
 #include <opencv2/core.hpp>
+#include "tp-cxx-guard.h"
 
 static const int allowed_n_dist[] = { 0, 4, 5, 8, 12, 14 };
 
@@ -123,37 +124,39 @@ read_camera (const cv::FileStorage &fs, const char *path, TpCamera *cam, GError 
 gboolean
 tp_camera_load (const char *path, TpCamera *cam, GError **error)
 {
-  GError *file_error = NULL;
-  char *contents = NULL;
-  gsize length = 0;
-  gboolean ok = FALSE;
+  return tp_cxx_guard (path, error, [&] () -> gboolean {
+    GError *file_error = NULL;
+    char *contents = NULL;
+    gsize length = 0;
+    gboolean ok = FALSE;
 
-  if (!g_file_get_contents (path, &contents, &length, &file_error)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s", file_error->message);
-    g_error_free (file_error);
-    return FALSE;
-  }
+    if (!g_file_get_contents (path, &contents, &length, &file_error)) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s", file_error->message);
+      g_error_free (file_error);
+      return FALSE;
+    }
 
-  if (length == 0) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: empty file", path);
-    g_free (contents);
-    return FALSE;
-  }
-  try {
-    cv::FileStorage fs (std::string (contents, length),
-        cv::FileStorage::READ | cv::FileStorage::MEMORY);
-    if (!fs.isOpened () || !fs.root ().isMap ())
+    if (length == 0) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: empty file", path);
+      g_free (contents);
+      return FALSE;
+    }
+    try {
+      cv::FileStorage fs (std::string (contents, length),
+          cv::FileStorage::READ | cv::FileStorage::MEMORY);
+      if (!fs.isOpened () || !fs.root ().isMap ())
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+            "%s: not an OpenCV calibration file (YAML, XML or JSON)", path);
+      else
+        ok = read_camera (fs, path, cam, error);
+    } catch (const cv::Exception &e) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-          "%s: not an OpenCV calibration file (YAML, XML or JSON)", path);
-    else
-      ok = read_camera (fs, path, cam, error);
-  } catch (const cv::Exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-        "%s: not an OpenCV calibration file (%s); YAML files must start with %%YAML:1.0",
-        path, e.err.c_str ());
-  }
-  g_free (contents);
-  return ok;
+          "%s: not an OpenCV calibration file (%s); YAML files must start with %%YAML:1.0",
+          path, e.err.c_str ());
+    }
+    g_free (contents);
+    return ok;
+  });
 }
 
 /* The FileStorage format for @path's extension, or -1. */
@@ -179,38 +182,40 @@ format_for_path (const char *path)
 gboolean
 tp_camera_save (const TpCamera *cam, const char *path, GError **error)
 {
-  int format = format_for_path (path);
-  GError *file_error = NULL;
-  std::string text;
+  return tp_cxx_guard (path, error, [&] () -> gboolean {
+    int format = format_for_path (path);
+    GError *file_error = NULL;
+    std::string text;
 
-  if (format < 0) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "%s: unknown calibration file extension (use .yml, .yaml, .xml or .json)", path);
-    return FALSE;
-  }
-  if (cam->n_dist < 0 || cam->n_dist > TP_CAMERA_MAX_DIST) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "%s: invalid n_dist %d", path,
-        cam->n_dist);
-    return FALSE;
-  }
+    if (format < 0) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+          "%s: unknown calibration file extension (use .yml, .yaml, .xml or .json)", path);
+      return FALSE;
+    }
+    if (cam->n_dist < 0 || cam->n_dist > TP_CAMERA_MAX_DIST) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "%s: invalid n_dist %d", path,
+          cam->n_dist);
+      return FALSE;
+    }
 
-  try {
-    cv::FileStorage fs (std::string (), cv::FileStorage::WRITE | cv::FileStorage::MEMORY | format);
-    fs << "image_width" << cam->width;
-    fs << "image_height" << cam->height;
-    fs << "camera_matrix" << cv::Mat (3, 3, CV_64F, (void *) cam->K);
-    fs << "distortion_coefficients" << cv::Mat (1, cam->n_dist, CV_64F, (void *) cam->dist);
-    text = fs.releaseAndGetString ();
-  } catch (const cv::Exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "%s: cannot format calibration: %s", path,
-        e.err.c_str ());
-    return FALSE;
-  }
+    try {
+      cv::FileStorage fs (std::string (), cv::FileStorage::WRITE | cv::FileStorage::MEMORY | format);
+      fs << "image_width" << cam->width;
+      fs << "image_height" << cam->height;
+      fs << "camera_matrix" << cv::Mat (3, 3, CV_64F, (void *) cam->K);
+      fs << "distortion_coefficients" << cv::Mat (1, cam->n_dist, CV_64F, (void *) cam->dist);
+      text = fs.releaseAndGetString ();
+    } catch (const cv::Exception &e) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "%s: cannot format calibration: %s", path,
+          e.err.c_str ());
+      return FALSE;
+    }
 
-  if (!g_file_set_contents (path, text.c_str (), (gssize) text.size (), &file_error)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s: %s", path, file_error->message);
-    g_error_free (file_error);
-    return FALSE;
-  }
-  return TRUE;
+    if (!g_file_set_contents (path, text.c_str (), (gssize) text.size (), &file_error)) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s: %s", path, file_error->message);
+      g_error_free (file_error);
+      return FALSE;
+    }
+    return TRUE;
+  });
 }

@@ -16,6 +16,7 @@
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
+#include "tp-cxx-guard.h"
 
 #define BUNDLE_MAX_ITERATIONS 200
 #define BUNDLE_TOLERANCE 1e-14
@@ -112,120 +113,122 @@ tp_calib_ceres_bundle (const TpCalibOptions *o, gboolean fix_camera, TpCamera *c
     int n_views, TpPose *view_poses, int n_tags, TpPose *tag_poses, const gboolean *free_tags,
     int gauge_tag, int n_obs, const TpCalibObs *obs, double *cost_px2, GError **error)
 {
-  if (n_obs < 1) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND, "bundle: no observations");
-    return FALSE;
-  }
-  if (o->loss != TP_LOSS_NONE && !(o->loss_scale_px > 0)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "bundle: loss scale must be > 0 px");
-    return FALSE;
-  }
-  for (int i = 0; i < n_obs; i++)
-    if (obs[i].view < 0 || obs[i].view >= n_views || obs[i].tag < 0 || obs[i].tag >= n_tags) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-          "bundle: observation %d refers to view %d / tag %d out of range", i, obs[i].view,
-          obs[i].tag);
+  return tp_cxx_guard ("bundle", error, [&] () -> gboolean {
+    if (n_obs < 1) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_NOT_FOUND, "bundle: no observations");
       return FALSE;
     }
-
-  for (int i = N_DIST; i < cam->n_dist; i++)
-    if (cam->dist[i] != 0.0) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-          "bundle: thin-prism and tilt distortion coefficients are not supported");
+    if (o->loss != TP_LOSS_NONE && !(o->loss_scale_px > 0)) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "bundle: loss scale must be > 0 px");
       return FALSE;
     }
+    for (int i = 0; i < n_obs; i++)
+      if (obs[i].view < 0 || obs[i].view >= n_views || obs[i].tag < 0 || obs[i].tag >= n_tags) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+            "bundle: observation %d refers to view %d / tag %d out of range", i, obs[i].view,
+            obs[i].tag);
+        return FALSE;
+      }
 
-  double intr[N_INTR] = { cam->K[0], cam->K[4] / cam->K[0], cam->K[2], cam->K[5] };
-  double dist[N_DIST] = { 0 };
-  for (int i = 0; i < MIN (cam->n_dist, N_DIST); i++)
-    dist[i] = cam->dist[i];
-  /* A fixed camera is used as it is; a free one gets the model's coefficients. */
-  if (!fix_camera)
-    for (int i : fixed_distortion (o->dist_model))
-      dist[i] = 0.0;
-  std::vector<double> views ((size_t) n_views * N_POSE), tags ((size_t) n_tags * N_POSE);
-  for (int v = 0; v < n_views; v++)
-    pose_to_block (&view_poses[v], &views[(size_t) v * N_POSE]);
-  for (int j = 0; j < n_tags; j++)
-    pose_to_block (&tag_poses[j], &tags[(size_t) j * N_POSE]);
+    for (int i = N_DIST; i < cam->n_dist; i++)
+      if (cam->dist[i] != 0.0) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+            "bundle: thin-prism and tilt distortion coefficients are not supported");
+        return FALSE;
+      }
 
-  try {
-    ceres::Problem::Options problem_options;
-    /* One loss object shared by every residual, owned here. */
-    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    std::unique_ptr<ceres::LossFunction> loss (make_loss (o));
-    ceres::Problem problem (problem_options);
-    std::vector<bool> tag_used (n_tags, false);
-
-    for (int i = 0; i < n_obs; i++) {
-      auto *cost = new ceres::AutoDiffCostFunction<CornerCost, 2, N_INTR, N_DIST, N_POSE, N_POSE> (
-          new CornerCost { { obs[i].local[0], obs[i].local[1], obs[i].local[2] },
-                           { obs[i].uv[0], obs[i].uv[1] } });
-      problem.AddResidualBlock (cost, loss.get (), intr, dist,
-          &tags[(size_t) obs[i].tag * N_POSE], &views[(size_t) obs[i].view * N_POSE]);
-      tag_used[obs[i].tag] = true;
-    }
-
-    std::vector<int> fixed_intr;
-    if (o->fix_focal)
-      fixed_intr.push_back (0);
-    if (o->fix_aspect)
-      fixed_intr.push_back (1);
-    if (o->fix_principal_point) {
-      fixed_intr.push_back (2);
-      fixed_intr.push_back (3);
-    }
-    if (fix_camera) {
-      problem.SetParameterBlockConstant (intr);
-      problem.SetParameterBlockConstant (dist);
-    } else {
-      hold (problem, intr, N_INTR, fixed_intr);
-      hold (problem, dist, N_DIST, fixed_distortion (o->dist_model));
-    }
+    double intr[N_INTR] = { cam->K[0], cam->K[4] / cam->K[0], cam->K[2], cam->K[5] };
+    double dist[N_DIST] = { 0 };
+    for (int i = 0; i < MIN (cam->n_dist, N_DIST); i++)
+      dist[i] = cam->dist[i];
+    /* A fixed camera is used as it is; a free one gets the model's coefficients. */
+    if (!fix_camera)
+      for (int i : fixed_distortion (o->dist_model))
+        dist[i] = 0.0;
+    std::vector<double> views ((size_t) n_views * N_POSE), tags ((size_t) n_tags * N_POSE);
+    for (int v = 0; v < n_views; v++)
+      pose_to_block (&view_poses[v], &views[(size_t) v * N_POSE]);
     for (int j = 0; j < n_tags; j++)
-      if (tag_used[j] && (free_tags == NULL || !free_tags[j] || j == gauge_tag))
-        problem.SetParameterBlockConstant (&tags[(size_t) j * N_POSE]);
+      pose_to_block (&tag_poses[j], &tags[(size_t) j * N_POSE]);
 
-    ceres::Solver::Options options;
-    options.linear_solver_type = ceres::SPARSE_SCHUR;
-    options.max_num_iterations = BUNDLE_MAX_ITERATIONS;
-    options.function_tolerance = BUNDLE_TOLERANCE;
-    options.parameter_tolerance = BUNDLE_TOLERANCE;
-    options.gradient_tolerance = BUNDLE_TOLERANCE;
-    options.num_threads = 1;
-    options.logging_type = ceres::SILENT;
-    options.minimizer_progress_to_stdout = false;
-    ceres::Solver::Summary summary;
-    ceres::Solve (options, &problem, &summary);
-    if (!summary.IsSolutionUsable ()) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "bundle: Ceres failed: %s",
-          summary.message.c_str ());
+    try {
+      ceres::Problem::Options problem_options;
+      /* One loss object shared by every residual, owned here. */
+      problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+      std::unique_ptr<ceres::LossFunction> loss (make_loss (o));
+      ceres::Problem problem (problem_options);
+      std::vector<bool> tag_used (n_tags, false);
+
+      for (int i = 0; i < n_obs; i++) {
+        auto *cost = new ceres::AutoDiffCostFunction<CornerCost, 2, N_INTR, N_DIST, N_POSE, N_POSE> (
+            new CornerCost { { obs[i].local[0], obs[i].local[1], obs[i].local[2] },
+                             { obs[i].uv[0], obs[i].uv[1] } });
+        problem.AddResidualBlock (cost, loss.get (), intr, dist,
+            &tags[(size_t) obs[i].tag * N_POSE], &views[(size_t) obs[i].view * N_POSE]);
+        tag_used[obs[i].tag] = true;
+      }
+
+      std::vector<int> fixed_intr;
+      if (o->fix_focal)
+        fixed_intr.push_back (0);
+      if (o->fix_aspect)
+        fixed_intr.push_back (1);
+      if (o->fix_principal_point) {
+        fixed_intr.push_back (2);
+        fixed_intr.push_back (3);
+      }
+      if (fix_camera) {
+        problem.SetParameterBlockConstant (intr);
+        problem.SetParameterBlockConstant (dist);
+      } else {
+        hold (problem, intr, N_INTR, fixed_intr);
+        hold (problem, dist, N_DIST, fixed_distortion (o->dist_model));
+      }
+      for (int j = 0; j < n_tags; j++)
+        if (tag_used[j] && (free_tags == NULL || !free_tags[j] || j == gauge_tag))
+          problem.SetParameterBlockConstant (&tags[(size_t) j * N_POSE]);
+
+      ceres::Solver::Options options;
+      options.linear_solver_type = ceres::SPARSE_SCHUR;
+      options.max_num_iterations = BUNDLE_MAX_ITERATIONS;
+      options.function_tolerance = BUNDLE_TOLERANCE;
+      options.parameter_tolerance = BUNDLE_TOLERANCE;
+      options.gradient_tolerance = BUNDLE_TOLERANCE;
+      options.num_threads = 1;
+      options.logging_type = ceres::SILENT;
+      options.minimizer_progress_to_stdout = false;
+      ceres::Solver::Summary summary;
+      ceres::Solve (options, &problem, &summary);
+      if (!summary.IsSolutionUsable ()) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "bundle: Ceres failed: %s",
+            summary.message.c_str ());
+        return FALSE;
+      }
+      if (cost_px2 != NULL)
+        *cost_px2 = summary.final_cost;
+    } catch (const std::exception &e) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "bundle: %s", e.what ());
       return FALSE;
     }
-    if (cost_px2 != NULL)
-      *cost_px2 = summary.final_cost;
-  } catch (const std::exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "bundle: %s", e.what ());
-    return FALSE;
-  }
 
-  for (double x : intr)
-    if (!std::isfinite (x)) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "bundle: no finite intrinsics");
-      return FALSE;
+    for (double x : intr)
+      if (!std::isfinite (x)) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "bundle: no finite intrinsics");
+        return FALSE;
+      }
+    if (!fix_camera) {
+      cam->K[0] = intr[0];
+      cam->K[4] = intr[1] * intr[0];
+      cam->K[2] = intr[2];
+      cam->K[5] = intr[3];
+      cam->n_dist = o->dist_model == TP_DIST_RATIONAL ? 8 : 5;
+      for (int i = 0; i < TP_CAMERA_MAX_DIST; i++)
+        cam->dist[i] = i < cam->n_dist ? dist[i] : 0.0;
     }
-  if (!fix_camera) {
-    cam->K[0] = intr[0];
-    cam->K[4] = intr[1] * intr[0];
-    cam->K[2] = intr[2];
-    cam->K[5] = intr[3];
-    cam->n_dist = o->dist_model == TP_DIST_RATIONAL ? 8 : 5;
-    for (int i = 0; i < TP_CAMERA_MAX_DIST; i++)
-      cam->dist[i] = i < cam->n_dist ? dist[i] : 0.0;
-  }
-  for (int v = 0; v < n_views; v++)
-    block_to_pose (&views[(size_t) v * N_POSE], &view_poses[v]);
-  for (int j = 0; j < n_tags; j++)
-    block_to_pose (&tags[(size_t) j * N_POSE], &tag_poses[j]);
-  return TRUE;
+    for (int v = 0; v < n_views; v++)
+      block_to_pose (&views[(size_t) v * N_POSE], &view_poses[v]);
+    for (int j = 0; j < n_tags; j++)
+      block_to_pose (&tags[(size_t) j * N_POSE], &tag_poses[j]);
+    return TRUE;
+  });
 }

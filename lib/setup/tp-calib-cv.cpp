@@ -12,6 +12,7 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include "tp-cxx-guard.h"
 
 #define CALIB_MAX_ITERATIONS 200
 #define CALIB_EPS 1e-15
@@ -55,29 +56,31 @@ gboolean
 tp_calib_cv_seed_focal (int width, int height, int n_views, const int *view_start,
     const double *obj, const double *uv, double *fx, GError **error)
 {
-  ObjectViews objects;
-  ImageViews images;
-  double f;
+  return tp_cxx_guard ("calibration", error, [&] () -> gboolean {
+    ObjectViews objects;
+    ImageViews images;
+    double f;
 
-  if (!check_layout (n_views, view_start, error))
-    return FALSE;
-  split_views (n_views, view_start, obj, uv, true, objects, images);
-  try {
-    cv::Mat K = cv::initCameraMatrix2D (objects, images, cv::Size (width, height), 1.0);
-    f = K.at<double> (0, 0);
-  } catch (const cv::Exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "calibration: cannot seed the focal length: OpenCV: %s", e.what ());
-    return FALSE;
-  }
-  if (!std::isfinite (f) || f <= 0) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "calibration: the views' homographies give no focal length (too little tilt?); "
-        "give a focal length seed");
-    return FALSE;
-  }
-  *fx = f;
-  return TRUE;
+    if (!check_layout (n_views, view_start, error))
+      return FALSE;
+    split_views (n_views, view_start, obj, uv, true, objects, images);
+    try {
+      cv::Mat K = cv::initCameraMatrix2D (objects, images, cv::Size (width, height), 1.0);
+      f = K.at<double> (0, 0);
+    } catch (const cv::Exception &e) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "calibration: cannot seed the focal length: OpenCV: %s", e.what ());
+      return FALSE;
+    }
+    if (!std::isfinite (f) || f <= 0) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "calibration: the views' homographies give no focal length (too little tilt?); "
+          "give a focal length seed");
+      return FALSE;
+    }
+    *fx = f;
+    return TRUE;
+  });
 }
 
 /* OpenCV flags and the number of coefficients for @o. */
@@ -115,71 +118,73 @@ tp_calib_cv_calibrate (const TpCalibOptions *o, int n_views, const int *view_sta
     const double *obj, const double *uv, TpCamera *cam, TpPose *view_poses, double std[4],
     double *rms_px, GError **error)
 {
-  ObjectViews objects;
-  ImageViews images;
-  int n_dist;
-  int flags = calib_flags (o, &n_dist);
-  double rms;
-  TpCamera result = *cam;
+  return tp_cxx_guard ("calibration", error, [&] () -> gboolean {
+    ObjectViews objects;
+    ImageViews images;
+    int n_dist;
+    int flags = calib_flags (o, &n_dist);
+    double rms;
+    TpCamera result = *cam;
 
-  if (!check_layout (n_views, view_start, error))
-    return FALSE;
-  split_views (n_views, view_start, obj, uv, false, objects, images);
+    if (!check_layout (n_views, view_start, error))
+      return FALSE;
+    split_views (n_views, view_start, obj, uv, false, objects, images);
 
-  /* The seed's coefficients beyond the model are zero: the fixed ones are kept as given. */
-  for (int i = 0; i < TP_CAMERA_MAX_DIST; i++)
-    if (i >= cam->n_dist || i >= n_dist || o->dist_model == TP_DIST_NONE
-        || (o->dist_model == TP_DIST_K1K2 && i >= 2))
-      result.dist[i] = 0.0;
-  result.n_dist = n_dist;
+    /* The seed's coefficients beyond the model are zero: the fixed ones are kept as given. */
+    for (int i = 0; i < TP_CAMERA_MAX_DIST; i++)
+      if (i >= cam->n_dist || i >= n_dist || o->dist_model == TP_DIST_NONE
+          || (o->dist_model == TP_DIST_K1K2 && i >= 2))
+        result.dist[i] = 0.0;
+    result.n_dist = n_dist;
 
-  try {
-    cv::Mat K (3, 3, CV_64F, result.K);
-    cv::Mat D (1, n_dist, CV_64F, result.dist);
-    std::vector<cv::Mat> rvecs, tvecs;
-    cv::Mat std_intrinsics, std_extrinsics, per_view;
+    try {
+      cv::Mat K (3, 3, CV_64F, result.K);
+      cv::Mat D (1, n_dist, CV_64F, result.dist);
+      std::vector<cv::Mat> rvecs, tvecs;
+      cv::Mat std_intrinsics, std_extrinsics, per_view;
 
-    rms = cv::calibrateCamera (objects, images, cv::Size (cam->width, cam->height), K, D,
-        rvecs, tvecs, std_intrinsics, std_extrinsics, per_view, flags,
-        cv::TermCriteria (cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
-            CALIB_MAX_ITERATIONS, CALIB_EPS));
-    /* calibrateCamera writes into the headers' memory unless it had to reallocate. */
-    if (K.data != (uchar *) result.K)
-      for (int i = 0; i < 9; i++)
-        result.K[i] = K.at<double> (i / 3, i % 3);
-    if (D.data != (uchar *) result.dist)
-      for (int i = 0; i < n_dist; i++)
-        result.dist[i] = D.at<double> (i);
-    for (int v = 0; v < n_views; v++) {
-      cv::Mat rv, tv;
-      rvecs[v].convertTo (rv, CV_64F);
-      tvecs[v].convertTo (tv, CV_64F);
-      double r[3] = { rv.at<double> (0), rv.at<double> (1), rv.at<double> (2) };
-      tp_rot_from_rvec (r, view_poses[v].R);
-      for (int k = 0; k < 3; k++)
-        view_poses[v].t[k] = tv.at<double> (k);
-    }
-    if (std != NULL) {
-      std_intrinsics.convertTo (std_intrinsics, CV_64F);
-      for (int k = 0; k < 4; k++)
-        std[k] = std_intrinsics.at<double> (k);
-      /* With the aspect ratio fixed OpenCV varies fy only, and fx follows it. */
-      if (o->fix_aspect)
-        std[0] = std[1] * result.K[0] / result.K[4];
-    }
-  } catch (const cv::Exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "calibration: OpenCV: %s", e.what ());
-    return FALSE;
-  }
-
-  for (int i = 0; i < 9; i++)
-    if (!std::isfinite (result.K[i])) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-          "calibration: no finite camera matrix from %d views", n_views);
+      rms = cv::calibrateCamera (objects, images, cv::Size (cam->width, cam->height), K, D,
+          rvecs, tvecs, std_intrinsics, std_extrinsics, per_view, flags,
+          cv::TermCriteria (cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
+              CALIB_MAX_ITERATIONS, CALIB_EPS));
+      /* calibrateCamera writes into the headers' memory unless it had to reallocate. */
+      if (K.data != (uchar *) result.K)
+        for (int i = 0; i < 9; i++)
+          result.K[i] = K.at<double> (i / 3, i % 3);
+      if (D.data != (uchar *) result.dist)
+        for (int i = 0; i < n_dist; i++)
+          result.dist[i] = D.at<double> (i);
+      for (int v = 0; v < n_views; v++) {
+        cv::Mat rv, tv;
+        rvecs[v].convertTo (rv, CV_64F);
+        tvecs[v].convertTo (tv, CV_64F);
+        double r[3] = { rv.at<double> (0), rv.at<double> (1), rv.at<double> (2) };
+        tp_rot_from_rvec (r, view_poses[v].R);
+        for (int k = 0; k < 3; k++)
+          view_poses[v].t[k] = tv.at<double> (k);
+      }
+      if (std != NULL) {
+        std_intrinsics.convertTo (std_intrinsics, CV_64F);
+        for (int k = 0; k < 4; k++)
+          std[k] = std_intrinsics.at<double> (k);
+        /* With the aspect ratio fixed OpenCV varies fy only, and fx follows it. */
+        if (o->fix_aspect)
+          std[0] = std[1] * result.K[0] / result.K[4];
+      }
+    } catch (const cv::Exception &e) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_FAILED, "calibration: OpenCV: %s", e.what ());
       return FALSE;
     }
-  *cam = result;
-  if (rms_px != NULL)
-    *rms_px = rms;
-  return TRUE;
+
+    for (int i = 0; i < 9; i++)
+      if (!std::isfinite (result.K[i])) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+            "calibration: no finite camera matrix from %d views", n_views);
+        return FALSE;
+      }
+    *cam = result;
+    if (rms_px != NULL)
+      *rms_px = rms;
+    return TRUE;
+  });
 }
