@@ -1,4 +1,5 @@
 <?xml version="1.0" encoding="utf-8"?>
+<!-- SPDX-License-Identifier: LGPL-2.1-or-later -->
 <!-- GenICam description of tagpose-fakecam: a 5 MP Mono8 GigE Vision camera simulated on loopback
      by Aravis' ArvGvFakeCamera, whose frames tagpose renders (docs/CAMERA.md).
 

@@ -1,5 +1,7 @@
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # The libraries, one folder each, public headers in its tagpose/ (installed as <tagpose/...>):
-#   internal/  kernels shared by the libraries (family table), linked in; never installed
+#   internal/  kernels shared by the libraries (family table, tp-maths), linked in as hidden
+#              symbols; never installed
 #   core/      libtagpose          the measuring core: what the plugin and applications link
 #   sim/       libtagpose-sim      renderer, trajectories, image files      (-Dsimulation)
 #   setup/     libtagpose-setup    design; drawings (-Ddrawings), calibration (-Dcalibration)
@@ -12,7 +14,10 @@ internal_inc = include_directories('internal')
 tp_version_script = meson.current_source_dir() / 'tagpose.map'
 tp_link_args = ['-Wl,--version-script=' + tp_version_script]
 core_inc = include_directories('core')
-tp_internal = static_library('tagpose-internal', files('internal/tp-family.c'),
+tp_internal = static_library('tagpose-internal',
+  files('internal/tp-family.c',    # libapriltag's families by name
+    'internal/tp-maths.c'),        # eigen, Horn, quad homography, median, ... (one of each)
+  include_directories : [internal_inc, core_inc],   # tp-maths.h uses TpPose (a type only)
   dependencies : [glib_dep, apriltag_dep, m_dep],
   pic : true,
   gnu_symbol_visibility : 'hidden')
@@ -24,7 +29,7 @@ core_headers = files(
   'core/tagpose/tagpose.h', 'core/tagpose/tp-export.h', 'core/tagpose/tp-error.h',
   'core/tagpose/tp-pose.h', 'core/tagpose/tp-camera.h', 'core/tagpose/tp-detect.h',
   'core/tagpose/tp-refine.h', 'core/tagpose/tp-lut.h', 'core/tagpose/tp-pnp.h',
-  'core/tagpose/tp-fusion.h', 'core/tagpose/tp-posecsv.h')
+  'core/tagpose/tp-fusion.h', 'core/tagpose/tp-posecsv.h', 'core/tagpose/tp-h811.h')
 core_sources = files(
   'core/tp-error.c',
   'core/tp-pose.c',          # rigid transforms, rotations
@@ -142,7 +147,7 @@ if have_eval
   libtagpose_eval = shared_library('tagpose-eval',
     files('eval/tp-steps.c', 'eval/tp-plot.c'),
     include_directories : [core_inc, eval_inc],
-    dependencies : [tagpose_dep, cairo_dep, m_dep],
+    dependencies : [tagpose_dep, cairo_dep, m_dep, tp_internal_dep],
     gnu_symbol_visibility : 'hidden',
     link_args : tp_link_args,
     link_depends : tp_version_script,

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstapriltagdetect.c — apriltagdetect: detects AprilTags, attaches a TagposeDetectionMeta.
  *
  * A thin wrapper over tp_detector_detect(). A frame's 8-bit luma plane is handed to the
@@ -13,8 +14,9 @@
  * #TagposeDetectionMeta to every buffer: the tags' ids and corners in pixels (OpenCV
  * convention, centre of the top-left pixel at (0, 0)). A frame without tags gets an empty meta;
  * a frame on which detection failed gets an empty meta flagged
- * TAGPOSE_DETECTION_META_FLAG_FAILED and the element posts a warning. All properties may be
- * changed while playing; they take effect at the next frame.
+ * TAGPOSE_DETECTION_META_FLAG_FAILED and the element posts a warning. All properties but
+ * camera may be changed while playing; they take effect at the next frame. The camera file is
+ * read at start: a new path while running is refused with a warning and the file in use kept.
  *
  * GRAY16_LE (10- to 16-bit mono cameras) is shifted down to 8 bits: by
  * #GstTagposeApriltagDetect:bit-depth when set, else by the bit depth of the largest sample
@@ -33,6 +35,7 @@
 
 #include "gstapriltagdetect.h"
 #include "gsttagposeelements.h"
+#include "gsttagposeproperty.h"
 
 #include <string.h>
 #include <gst/video/video.h>
@@ -81,7 +84,9 @@ struct _GstTagposeApriltagDetect
   TpDetectorParams settings;
   gboolean settings_changed;
   guint bit_depth;              /* GRAY16_LE significant bits, 0 = auto */
-  gchar *camera_path;           /* OpenCV calibration file for the edge fit, or NULL */
+  gchar *camera_path;           /* OpenCV calibration file for the edge fit, or NULL; fixed
+                                   while @running */
+  gboolean running;             /* from start() (which reads @camera_path) to stop() */
 
   /* Streaming thread only (created in start(), freed in stop()). */
   TpDetector *detector;
@@ -157,6 +162,13 @@ gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
   GstTagposeApriltagDetect *self = GST_TAGPOSE_APRILTAG_DETECT (object);
   TpDetectorParams *s = &self->settings;
 
+  /* Read at start only, not a detector setting: refused while running. */
+  if (prop_id == PROP_CAMERA) {
+    gst_tagpose_element_set_path (GST_ELEMENT (self), pspec, &self->camera_path,
+        &self->running, value, NULL);
+    return;
+  }
+
   GST_OBJECT_LOCK (self);
   switch (prop_id) {
     case PROP_FAMILY:
@@ -188,10 +200,6 @@ gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
       break;
     case PROP_REFINE_CORNERS:
       s->refine_corners = g_value_get_boolean (value);
-      break;
-    case PROP_CAMERA:
-      g_free (self->camera_path);
-      self->camera_path = g_value_dup_string (value);
       break;
     case PROP_BIT_DEPTH:
       /* Read at each frame, not a detector setting. */
@@ -293,6 +301,7 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
   settings = self->settings;
   self->settings_changed = FALSE;
   camera_path = g_strdup (self->camera_path);
+  self->running = TRUE;         /* from now on camera_path is the file in use */
   GST_OBJECT_UNLOCK (self);
 
   /* The lens model lets the edge fit work in undistorted pixels, where tag edges are straight. */
@@ -303,7 +312,7 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
     g_error_free (error);
     g_free (camera_path);
     self->have_camera = FALSE;
-    return FALSE;
+    goto fail;
   }
   g_free (camera_path);
   settings.camera = self->have_camera ? &self->camera : NULL;
@@ -313,10 +322,16 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
     GST_ELEMENT_ERROR (self, LIBRARY, SETTINGS,
         ("Could not create the AprilTag detector."), ("%s", error->message));
     g_error_free (error);
-    return FALSE;
+    goto fail;
   }
   self->failing = FALSE;
   return TRUE;
+
+fail:
+  GST_OBJECT_LOCK (self);
+  self->running = FALSE;
+  GST_OBJECT_UNLOCK (self);
+  return FALSE;
 }
 
 static gboolean
@@ -327,6 +342,9 @@ gst_tagpose_apriltag_detect_stop (GstBaseTransform * trans)
   g_clear_pointer (&self->detector, tp_detector_free);
   g_clear_pointer (&self->luma8, g_free);
   self->luma8_size = 0;
+  GST_OBJECT_LOCK (self);
+  self->running = FALSE;
+  GST_OBJECT_UNLOCK (self);
   return TRUE;
 }
 
@@ -653,7 +671,8 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
   g_object_class_install_property (gobject_class, PROP_CAMERA,
       g_param_spec_string ("camera", "Camera",
           "OpenCV calibration file (YAML, XML, JSON) whose lens distortion the corner "
-          "refinement removes; unset = distortion-free image. Read at start", NULL,
+          "refinement removes; unset = distortion-free image. Read at start; a change while "
+          "running is refused with a warning", NULL,
           G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
   g_object_class_install_property (gobject_class, PROP_BIT_DEPTH,
       g_param_spec_uint ("bit-depth", "Bit depth",
@@ -673,7 +692,7 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
   gst_element_class_set_static_metadata (element_class, "AprilTag detector",
       "Filter/Analyzer/Video",
       "Detects AprilTags and attaches their corners as a TagposeDetectionMeta",
-      "tagpose developers");
+      GST_TAGPOSE_AUTHOR);
 
   trans_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_start);
   trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_apriltag_detect_stop);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstapriltagdetect.h — apriltagdetect: AprilTag detection on the luma plane of video frames. */
 #pragma once
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstmadfuse.c — madfuse: fuses the per-tag poses of each pose meta into the platform pose.
  *
  * A thin wrapper over tp_fuse() (MAD outlier rejection, weighted mean) and TpMovingAverage;
@@ -47,8 +48,11 @@ enum
 
 /* The other defaults are the library's (tp_fusion_params_init). */
 #define DEFAULT_WINDOW 1
-/* Negative: use the image centre from the caps. */
+/* Not positive: use the image centre from the caps. */
 #define DEFAULT_CENTER_XY -1.0
+/* Eq. (11) weights lie in [1e-3, center-wmax] (m <= 0, tp_fuse's floor): only their ratios
+ * matter, and far larger ones overflow the weighted rotation mean (1e300 does). */
+#define MAX_CENTER_WMAX 1e6
 
 struct _GstTagposeMadfuse
 {
@@ -57,7 +61,7 @@ struct _GstTagposeMadfuse
   /* Properties, protected by the object lock. params.cx/cy are unused here (see center_x/y);
    * params.mad_floor_mm is scaled per meta to the LUT unit. */
   TpFusionParams params;
-  gdouble center_x, center_y;   /* eq. (11) optical centre, px; < 0: image centre */
+  gdouble center_x, center_y;   /* eq. (11) optical centre, px; <= 0: image centre */
   guint window;
 
   /* Streaming thread only. */
@@ -287,13 +291,16 @@ gst_tagpose_madfuse_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
     return GST_FLOW_OK;
   }
 
-  /* OpenCV pixel convention: the centre of a w px wide image is at (w - 1) / 2. */
-  params.cx = center_x >= 0 ? center_x : (self->width - 1) / 2.0;
-  params.cy = center_y >= 0 ? center_y : (self->height - 1) / 2.0;
+  /* Eq. (11) divides the tag centres by the optical centre, so only a positive value is one:
+   * center-x/y <= 0 (the default -1, and 0) take the image centre from the caps, in OpenCV's
+   * pixel convention (w - 1) / 2 (not positive for caps without a size, or 1 px wide). */
+  params.cx = center_x > 0 ? center_x : (self->width - 1) / 2.0;
+  params.cy = center_y > 0 ? center_y : (self->height - 1) / 2.0;
   if (params.weighting == TP_WEIGHT_CENTER && (params.cx <= 0 || params.cy <= 0)) {
     GST_ELEMENT_ERROR (self, CORE, NEGOTIATION,
-        ("weighting=center needs the image size in the caps or center-x and center-y"),
-        (NULL));
+        ("weighting=center needs the image size in the caps or center-x and center-y > 0"),
+        ("optical centre (%g, %g) px: center-x %g, center-y %g, caps %dx%d px", params.cx,
+            params.cy, center_x, center_y, self->width, self->height));
     return GST_FLOW_NOT_NEGOTIATED;
   }
   /* The default floor is in millimetres; the poses are in LUT units. */
@@ -364,20 +371,24 @@ gst_tagpose_madfuse_class_init (GstTagposeMadfuseClass * klass)
   g_object_class_install_property (gobject_class, PROP_WEIGHTING,
       g_param_spec_enum ("weighting", "Weighting", "Weights of the mean of the inliers",
           GST_TYPE_TAGPOSE_MADFUSE_WEIGHTING, defaults.weighting, flags));
+  /* m <= 0: the weight falls with the distance from the centre (a positive m would make the
+   * weights unbounded, infinite for a centre near 0, and the fused pose NaN). */
   g_object_class_install_property (gobject_class, PROP_CENTER_M, g_param_spec_double ("center-m",
-          "Centre weight rate", "weighting=center: the rate m of eq. (11)",
-          -G_MAXDOUBLE, G_MAXDOUBLE, defaults.center_m, flags));
+          "Centre weight rate", "weighting=center: the rate m of eq. (11), <= 0 (0: all tags "
+          "weigh center-wmax)", -G_MAXDOUBLE, 0.0, defaults.center_m, flags));
   g_object_class_install_property (gobject_class, PROP_CENTER_WMAX,
       g_param_spec_double ("center-wmax", "Centre maximum weight",
-          "weighting=center: w_max of eq. (11), the weight at the optical centre",
-          0.0, G_MAXDOUBLE, defaults.center_wmax, flags));
+          "weighting=center: w_max of eq. (11), the weight at the optical centre (weights are "
+          "floored at 0.001)", 0.0, MAX_CENTER_WMAX, defaults.center_wmax, flags));
   g_object_class_install_property (gobject_class, PROP_CENTER_X,
       g_param_spec_double ("center-x", "Optical centre x",
-          "weighting=center: optical centre x (px, e.g. the camera's cx); -1: image centre",
+          "weighting=center: optical centre x (px, e.g. the camera's cx); 0 or less (default "
+          "-1): the image centre from the caps",
           -1.0, G_MAXDOUBLE, DEFAULT_CENTER_XY, flags));
   g_object_class_install_property (gobject_class, PROP_CENTER_Y,
       g_param_spec_double ("center-y", "Optical centre y",
-          "weighting=center: optical centre y (px, e.g. the camera's cy); -1: image centre",
+          "weighting=center: optical centre y (px, e.g. the camera's cy); 0 or less (default "
+          "-1): the image centre from the caps",
           -1.0, G_MAXDOUBLE, DEFAULT_CENTER_XY, flags));
   g_object_class_install_property (gobject_class, PROP_WINDOW,
       g_param_spec_uint ("window", "Moving average window",
@@ -392,7 +403,8 @@ gst_tagpose_madfuse_class_init (GstTagposeMadfuseClass * klass)
   gst_element_class_add_static_pad_template (element_class, &src_template);
   gst_element_class_set_static_metadata (element_class, "AprilTag pose fusion",
       "Filter/Analyzer/Video",
-      "Fuses per-tag array poses with MAD outlier rejection and a moving average", "tagpose");
+      "Fuses per-tag array poses with MAD outlier rejection and a moving average",
+      GST_TAGPOSE_AUTHOR);
 
   trans_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_madfuse_start);
   trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_madfuse_stop);

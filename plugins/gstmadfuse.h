@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstmadfuse.h — madfuse: MAD outlier rejection and fusion of per-tag poses. */
 #pragma once
 

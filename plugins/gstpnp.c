@@ -1,8 +1,9 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstpnp.c — pnp: turns the detection meta of each buffer into a pose meta.
  *
  * A thin wrapper over tp_pnp_solve_tag() / tp_pnp_solve_joint(): the image is never touched.
  * The tag LUT and the camera calibration are loaded when the element starts (READY -> PAUSED);
- * changing their paths later only takes effect at the next start.
+ * a change of their paths while running is refused with a warning (gsttagposeproperty.h).
  */
 /**
  * SECTION:element-pnp
@@ -24,6 +25,7 @@
 
 #include "gstpnp.h"
 #include "gsttagposeelements.h"
+#include "gsttagposeproperty.h"
 
 #include <tagpose/tagpose.h>
 #include <tagpose-meta.h>
@@ -51,16 +53,16 @@ struct _GstTagposePnp
 {
   GstBaseTransform parent;
 
-  /* Properties, protected by the object lock. */
+  /* Properties, protected by the object lock; the paths are fixed while @running. */
   gchar *tag_lut_path;
   gchar *camera_path;
+  gboolean running;             /* from start() (which reads the paths) to stop() */
   TpSolver solver;
   TpPnpMode mode;
   gdouble reject_px;
 
-  /* Set in start() and cleared in stop(), both under the object lock so that set_property can
-   * tell whether the element is running; the streaming thread reads them without the lock in
-   * between. */
+  /* Set in start() and cleared in stop(), both under the object lock; the streaming thread
+   * reads them without the lock in between. */
   TpLut *lut;
   GQuark lut_family;
   TpCamera camera;
@@ -85,20 +87,21 @@ static GType
 gst_tagpose_pnp_solver_get_type (void)
 {
   static GType type = 0;
-  /* Nicks are tp_solver_name()'s names. */
-  static const GEnumValue values[] = {
-    {TP_SOLVER_APRILTAG, "libapriltag homography + orthogonal iteration", "apriltag"},
-    {TP_SOLVER_SQPNP, "OpenCV SQPnP", "sqpnp"},
-    {TP_SOLVER_EPNP, "OpenCV EPnP (fragile on one tag's 4 coplanar points)", "epnp"},
-    {TP_SOLVER_IPPE, "OpenCV IPPE, best of both solutions", "ippe"},
-    {TP_SOLVER_IPPE_SQUARE, "OpenCV IPPE for squares (IPPE in joint mode)", "ippe-square"},
-    {TP_SOLVER_ITERATIVE, "OpenCV Levenberg-Marquardt", "iterative"},
-    {0, NULL, NULL},
-  };
-  G_STATIC_ASSERT (G_N_ELEMENTS (values) == TP_SOLVER_COUNT + 1);
 
-  if (g_once_init_enter (&type))
+  if (g_once_init_enter (&type)) {
+    /* One value per row of libtagpose's solver table: nicks are tp_solver_name()'s names,
+     * value names the rows' descriptions. Registered once, kept for the process. */
+    int n = tp_solver_count ();
+    GEnumValue *values = g_new0 (GEnumValue, n + 1);
+
+    for (int i = 0; i < n; i++) {
+      const TpSolverInfo *info = tp_solver_info ((TpSolver) i);
+      values[i].value = info->solver;
+      values[i].value_name = info->description;
+      values[i].value_nick = info->name;
+    }
     g_once_init_leave (&type, g_enum_register_static ("GstTagposePnpSolver", values));
+  }
   return type;
 }
 
@@ -118,23 +121,6 @@ gst_tagpose_pnp_mode_get_type (void)
   return type;
 }
 
-/* Sets *@path to a copy of @value unless the element is running: the file is only read in
- * start(), so a change while running would make the property lie about what is in use. */
-static void
-set_path_property (GstTagposePnp * self, gchar ** path, const GValue * value,
-    const gchar * name)
-{
-  GST_OBJECT_LOCK (self);
-  if (self->lut != NULL) {
-    GST_WARNING_OBJECT (self, "%s cannot change while running; set it in the READY state",
-        name);
-  } else {
-    g_free (*path);
-    *path = g_value_dup_string (value);
-  }
-  GST_OBJECT_UNLOCK (self);
-}
-
 static void
 gst_tagpose_pnp_set_property (GObject * object, guint prop_id, const GValue * value,
     GParamSpec * pspec)
@@ -142,11 +128,15 @@ gst_tagpose_pnp_set_property (GObject * object, guint prop_id, const GValue * va
   GstTagposePnp *self = GST_TAGPOSE_PNP (object);
 
   switch (prop_id) {
+    /* The files are only read in start(): a change while running is refused, so that the
+     * property never names a file other than the one in use. */
     case PROP_TAG_LUT:
-      set_path_property (self, &self->tag_lut_path, value, "tag-lut");
+      gst_tagpose_element_set_path (GST_ELEMENT (self), pspec, &self->tag_lut_path,
+          &self->running, value, NULL);
       break;
     case PROP_CAMERA:
-      set_path_property (self, &self->camera_path, value, "camera");
+      gst_tagpose_element_set_path (GST_ELEMENT (self), pspec, &self->camera_path,
+          &self->running, value, NULL);
       break;
     case PROP_SOLVER:
       GST_OBJECT_LOCK (self);
@@ -230,6 +220,7 @@ gst_tagpose_pnp_start (GstBaseTransform * trans)
   GST_OBJECT_LOCK (self);
   lut_path = g_strdup (self->tag_lut_path);
   camera_path = g_strdup (self->camera_path);
+  self->running = TRUE;         /* from now on the paths are the files in use */
   GST_OBJECT_UNLOCK (self);
 
   if (lut_path == NULL || camera_path == NULL) {
@@ -261,6 +252,9 @@ gst_tagpose_pnp_start (GstBaseTransform * trans)
   return TRUE;
 
 fail:
+  GST_OBJECT_LOCK (self);
+  self->running = FALSE;
+  GST_OBJECT_UNLOCK (self);
   g_clear_error (&err);
   g_clear_pointer (&lut, tp_lut_free);
   g_free (lut_path);
@@ -275,6 +269,7 @@ gst_tagpose_pnp_stop (GstBaseTransform * trans)
 
   GST_OBJECT_LOCK (self);
   g_clear_pointer (&self->lut, tp_lut_free);
+  self->running = FALSE;
   GST_OBJECT_UNLOCK (self);
   return TRUE;
 }
@@ -465,12 +460,13 @@ gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
 
   g_object_class_install_property (gobject_class, PROP_TAG_LUT,
       g_param_spec_string ("tag-lut", "Tag LUT",
-          "Path of the tag look-up table (docs/LUT-FORMAT.md); read when the element starts",
-          NULL, G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
+          "Path of the tag look-up table (docs/LUT-FORMAT.md); read when the element starts, "
+          "fixed while running", NULL,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
   g_object_class_install_property (gobject_class, PROP_CAMERA,
       g_param_spec_string ("camera", "Camera calibration",
           "Path of the OpenCV camera calibration file (YAML, XML or JSON); read when the "
-          "element starts", NULL,
+          "element starts, fixed while running", NULL,
           G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
   g_object_class_install_property (gobject_class, PROP_SOLVER,
       g_param_spec_enum ("solver", "Solver", "PnP solver", GST_TYPE_TAGPOSE_PNP_SOLVER,
@@ -491,7 +487,7 @@ gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
   gst_element_class_set_static_metadata (element_class, "AprilTag array PnP",
       "Filter/Analyzer/Video",
       "Solves the tag array's pose from apriltagdetect's detections, per tag or jointly",
-      "tagpose");
+      GST_TAGPOSE_AUTHOR);
 
   trans_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_start);
   trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_stop);

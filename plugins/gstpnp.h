@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstpnp.h — pnp: per-tag or joint PnP from detection metas to a pose meta. */
 #pragma once
 

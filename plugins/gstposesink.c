@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstposesink.c — posesink: one pose row per buffer, to a file or stdout.
  *
  * A thin wrapper over tp_pose_row_to_csv() / tp_pose_row_to_json(). Rows go through buffered
@@ -37,6 +38,7 @@
 
 #include "gstposesink.h"
 #include "gsttagposeelements.h"
+#include "gsttagposeproperty.h"
 
 #include <errno.h>
 #include <math.h>
@@ -87,10 +89,10 @@ struct _GstTagposePoseSink
   GstBaseSink parent;
 
   /* Protected by the object lock. @location, @format and @frame_numbers are copied in
-   * start() and cannot change while @running. */
+   * start() and cannot change while @running (a change is refused: gsttagposeproperty.h). */
   gchar *location;              /* NULL: stdout */
-  GstTagposePoseSinkFormat format;
-  GstTagposePoseSinkFrameNumbers frame_numbers;
+  gint format;                  /* GstTagposePoseSinkFormat */
+  gint frame_numbers;           /* GstTagposePoseSinkFrameNumbers */
   gboolean post_messages;
   gboolean running;
   guint64 frames_missing;       /* since start */
@@ -154,42 +156,61 @@ gst_tagpose_pose_sink_frame_numbers_get_type (void)
 
 /* ---- Properties ---- */
 
+/* Under the object lock: sets the enum property @pspec stored in *@field to @value unless the
+ * element is running, as for the location. Returns FALSE when refused, with the nicks of the
+ * values in use and refused (static strings) in @in_use and @requested. */
+static gboolean
+set_fixed_enum (GstTagposePoseSink * self, GParamSpec * pspec, gint * field,
+    const GValue * value, const gchar ** in_use, const gchar ** requested)
+{
+  GEnumClass *klass = G_PARAM_SPEC_ENUM (pspec)->enum_class;
+  gint v = g_value_get_enum (value);
+
+  if (!self->running || *field == v) {
+    *field = v;
+    return TRUE;
+  }
+  *in_use = g_enum_get_value (klass, *field)->value_nick;
+  *requested = g_enum_get_value (klass, v)->value_nick;
+  return FALSE;
+}
+
 static void
 gst_tagpose_pose_sink_set_property (GObject * object, guint prop_id,
     const GValue * value, GParamSpec * pspec)
 {
   GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (object);
+  const gchar *in_use = NULL, *requested = NULL;
+  gboolean taken = TRUE;
+
+  /* The file is opened in start(): a new location while running is refused, the file in use
+   * kept. */
+  if (prop_id == PROP_LOCATION) {
+    gst_tagpose_element_set_path (GST_ELEMENT (self), pspec, &self->location, &self->running,
+        value, "stdout");
+    return;
+  }
 
   GST_OBJECT_LOCK (self);
   switch (prop_id) {
-    case PROP_LOCATION:
-      if (self->running)
-        g_warning ("posesink: location can only be changed in the NULL or READY state");
-      else {
-        g_free (self->location);
-        self->location = g_value_dup_string (value);
-      }
-      break;
     case PROP_FORMAT:
-      if (self->running)
-        g_warning ("posesink: format can only be changed in the NULL or READY state");
-      else
-        self->format = g_value_get_enum (value);
+      taken = set_fixed_enum (self, pspec, &self->format, value, &in_use, &requested);
       break;
     case PROP_POST_MESSAGES:
       self->post_messages = g_value_get_boolean (value);
       break;
     case PROP_FRAME_NUMBERS:
-      if (self->running)
-        g_warning ("posesink: frame-numbers can only be changed in the NULL or READY state");
-      else
-        self->frame_numbers = g_value_get_enum (value);
+      taken = set_fixed_enum (self, pspec, &self->frame_numbers, value, &in_use, &requested);
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
   }
   GST_OBJECT_UNLOCK (self);
+
+  /* Posting takes the object lock. */
+  if (!taken)
+    gst_tagpose_element_refuse_change (GST_ELEMENT (self), pspec->name, in_use, requested);
 }
 
 static void
@@ -579,7 +600,8 @@ gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
 
   g_object_class_install_property (gobject_class, PROP_LOCATION,
       g_param_spec_string ("location", "Location",
-          "File to write the pose rows to (NULL: stdout)", NULL,
+          "File to write the pose rows to (NULL: stdout); opened at start, fixed while running",
+          NULL,
           G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY));
   g_object_class_install_property (gobject_class, PROP_FORMAT,
       g_param_spec_enum ("format", "Format", "Row format",
@@ -621,7 +643,7 @@ gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
   gst_element_class_set_static_metadata (element_class, "Pose sink",
       "Sink/Analyzer",
       "Writes the platform pose of each buffer's TagposePoseMeta as CSV or JSON lines",
-      "tagpose developers");
+      GST_TAGPOSE_AUTHOR);
 
   sink_class->start = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_start);
   sink_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pose_sink_stop);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstposesink.h — posesink: writes one pose row per buffer (CSV or JSON lines). */
 #pragma once
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gsttagposeelements.h — the elements of the tagpose plugin.
  *
  * Each element file defines its registration with GST_ELEMENT_REGISTER_DEFINE (name, ...);
@@ -8,6 +9,9 @@
 #include <gst/gst.h>
 
 G_BEGIN_DECLS
+
+/* The author in every element's metadata. */
+#define GST_TAGPOSE_AUTHOR "tagpose developers"
 
 GST_ELEMENT_REGISTER_DECLARE (apriltagdetect);
 GST_ELEMENT_REGISTER_DECLARE (pnp);

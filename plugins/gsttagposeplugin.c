@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gsttagposeplugin.c — the "tagpose" plugin: apriltagdetect, pnp, madfuse, posesink. */
 #ifdef HAVE_CONFIG_H
 #include "config.h"

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # One GStreamer plugin, one file per element, each a thin wrapper over libtagpose.
 plugin_source_names = [
   'gsttagposeplugin.c',
@@ -5,6 +6,7 @@ plugin_source_names = [
   'gstpnp.c',
   'gstmadfuse.c',
   'gstposesink.c',
+  'gsttagposeproperty.c',
 ]
 plugin_sources = files(plugin_source_names)
 
@@ -17,7 +19,7 @@ endif
 
 gsttagpose = shared_module('gsttagpose', plugin_sources,
   c_args : ['-DPACKAGE="tagpose"', '-DVERSION="@0@"'.format(meson.project_version()),
-            '-DGST_PACKAGE_NAME="tagpose"', '-DGST_PACKAGE_ORIGIN="https://example.invalid/tagpose"'],
+            '-DGST_PACKAGE_NAME="tagpose"', '-DGST_PACKAGE_ORIGIN="Unknown package origin"'],
   dependencies : [tagpose_meta_dep, gst_base_dep],
   gnu_symbol_visibility : 'hidden',
   install : true,

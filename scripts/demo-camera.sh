@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # The camera path without a camera: tagpose-fakecam (a simulated 2448x2048 Mono8 GigE Vision
 # camera filming the paper's H-811 tag array on a staircase of 0.5 um steps in x) and the
 # measuring pipeline

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # The main job on a bundled default, no camera needed: renders frames of the paper's H-811 tag
 # array (data/h811.lut) through the paper's camera (data/h811-camera.yml) at random poses, runs
 # the full GStreamer pipeline on them from image files, and prints the poses and their error

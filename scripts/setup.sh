@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # Installs what tagpose needs on Debian 12 (apt-get, only when something is missing), then
 # configures and builds the tree in $BUILD_DIR (default: build/). Extra arguments go to
 # `meson setup` (e.g. -Db_sanitize=address,undefined).

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # The paper's minimal-incremental-motion experiment (§5.3, Table 1, Fig. 18) on rendered frames:
 # a 0.5 µm staircase in x and a 15 µm staircase in z, each 10 steps forward and 10 back with 20
 # images per position, rendered through the paper's camera (data/h811-camera.yml) with 2 DN of

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # Sets up (scripts/setup.sh) and runs the whole test suite.
 #   scripts/test.sh              the suite in build/
 #   scripts/test.sh --sanitize   the suite under AddressSanitizer + UBSan in build-asan/

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # cmocka tests. Element and pipeline tests run with the uninstalled plugin and a private
 # registry, the same variables `meson devenv` sets.
 test_env = environment()
@@ -8,31 +9,36 @@ test_env.set('TAGPOSE_DATA_DIR', datadir)
 test_env.set('TAGPOSE_TOOLS_DIR', meson.project_build_root() / 'tools')
 test_env.set('CMOCKA_MESSAGE_OUTPUT', 'stdout')
 
-# name : [needs GStreamer, libraries beyond the core]; a disabled feature's library (a
-# disabler) skips the test.
+# name : [needs GStreamer, libraries beyond the core, suite]; a disabled feature's library (a
+# disabler) skips the test. Suites (`meson test --suite NAME`): 'unit' pure library tests, fast
+# (the default when an entry names none); 'element' GstHarness element tests and the metas;
+# 'pipeline' whole pipelines; 'tools' tests that run the command-line tools.
 unit_tests = {
-  'test-pose' : [false, []],
-  'test-lut' : [false, []],
-  'test-camera' : [false, []],
-  'test-detect' : [false, [tagpose_sim_dep]],
-  'test-refine' : [false, [tagpose_sim_dep]],
-  'test-pnp' : [false, [tagpose_sim_dep, tagpose_internal_test_dep]],   # the OpenCV bridge
-  'test-fusion' : [false, []],
-  'test-render' : [false, [tagpose_sim_dep]],
-  'test-posecsv' : [false, []],
-  'test-meta' : [true, []],
-  'test-element-apriltagdetect' : [true, [tagpose_sim_dep]],
-  'test-element-pnp' : [true, [tagpose_sim_dep]],
-  'test-element-madfuse' : [true, []],
-  'test-element-posesink' : [true, []],
-  'test-pipeline' : [true, [tagpose_sim_dep]],
-  'test-trajectory' : [false, [tagpose_sim_dep]],
-  'test-design' : [false, [tagpose_setup_dep]],
-  'test-arraydoc' : [false, have_drawings ? [tagpose_setup_dep, tagpose_sim_dep] : [disabler()]],
-  'test-calib' : [false, have_calibration ? [tagpose_setup_dep, tagpose_sim_dep] : [disabler()]],
-  'test-steps' : [true, [tagpose_eval_dep, tagpose_sim_dep]],
-  'test-plot' : [false, [tagpose_eval_dep, tagpose_sim_dep]],
-  'test-fakecam' : [true, 'tagpose-fakecam' in tools ? [tagpose_sim_dep, aravis_dep] : [disabler()]],   # ArvCamera of aravissrc, for its trigger
+  'test-pose' : [false, [], 'unit'],
+  'test-maths' : [false, [tagpose_internal_test_dep], 'unit'],   # lib/internal/tp-maths.c, tp-h811.h
+  'test-lut' : [false, [], 'unit'],
+  'test-camera' : [false, [], 'unit'],
+  'test-detect' : [false, [tagpose_sim_dep], 'unit'],
+  'test-refine' : [false, [tagpose_sim_dep], 'unit'],
+  'test-pnp' : [false, [tagpose_sim_dep, tagpose_internal_test_dep], 'unit'],   # the OpenCV bridge
+  'test-fusion' : [false, [], 'unit'],
+  'test-render' : [false, [tagpose_sim_dep], 'tools'],   # and tagpose-render
+  'test-posecsv' : [false, [], 'unit'],
+  'test-meta' : [true, [], 'element'],
+  'test-element-apriltagdetect' : [true, [tagpose_sim_dep], 'element'],
+  'test-element-pnp' : [true, [tagpose_sim_dep], 'element'],
+  'test-element-madfuse' : [true, [], 'element'],
+  'test-element-posesink' : [true, [], 'element'],
+  'test-pipeline' : [true, [tagpose_sim_dep], 'pipeline'],
+  'test-trajectory' : [false, [tagpose_sim_dep], 'unit'],
+  'test-design' : [false, [tagpose_setup_dep], 'unit'],
+  'test-arraydoc' : [false, have_drawings ? [tagpose_setup_dep, tagpose_sim_dep] : [disabler()], 'tools'],   # and tagpose-array
+  'test-calib' : [false, have_calibration ? [tagpose_setup_dep, tagpose_sim_dep] : [disabler()], 'tools'],   # and tagpose-calibrate
+  'test-steps' : [true, [tagpose_eval_dep, tagpose_sim_dep], 'pipeline'],
+  'test-plot' : [false, [tagpose_eval_dep, tagpose_sim_dep], 'unit'],
+  'test-fakecam' : [true, 'tagpose-fakecam' in tools ? [tagpose_sim_dep, aravis_dep] : [disabler()], 'pipeline'],   # ArvCamera of aravissrc, for its trigger
+  'test-tool-design' : [false, 'tagpose-design' in tools ? [tagpose_setup_dep] : [disabler()], 'tools'],
+  'test-tool-bench' : [false, 'tagpose-bench' in tools ? [] : [disabler()], 'tools'],
 }
 
 foreach name, spec : unit_tests
@@ -44,5 +50,18 @@ foreach name, spec : unit_tests
     include_directories : include_directories('.'),
     dependencies : deps)
   # A hang guard like TP_TEST_HANG_GUARD_S, not a speed limit.
-  test(name, exe, env : test_env, timeout : 1800)
+  test(name, exe, env : test_env, timeout : 1800, suite : spec.length() > 2 ? spec[2] : 'unit')
 endforeach
+
+# The shared libraries export only their TP_API functions, and the core and the plugin load
+# none of the optional libraries (tests/check-exports.py).
+python3 = find_program('python3')
+export_checked = [libtagpose, libtagpose_meta, gsttagpose]
+foreach l : ['libtagpose_sim', 'libtagpose_setup', 'libtagpose_eval']
+  if is_variable(l)
+    export_checked += get_variable(l)
+  endif
+endforeach
+test('check-exports', python3,
+  args : [files('check-exports.py'), meson.project_source_root()] + export_checked,
+  suite : 'unit')

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-arraydoc.c — printable drawings of tag arrays: the tool reproduces data/h811.lut, the
  * vector files have the page's physical size, and a raster of the same drawing shows the
  * family's bits where the LUT puts the tags, which libapriltag then finds there. */
@@ -336,9 +337,9 @@ test_posed_tags (void **state)
     g_assert_no_error (error);
     assert_true (tp_arraydoc_layout (lut, &options, &a, &error));
     assert_true (tp_arraydoc_layout (lut_um, &options, &b, &error));
-    assert_float_equal (b.mm_per_unit, 1e-3, 1e-15);
-    assert_float_equal (a.width, b.width, 1e-9);
-    assert_float_equal (a.height, b.height, 1e-9);
+    assert_double_near (b.mm_per_unit, 1e-3, 1e-15);
+    assert_double_near (a.width, b.width, 1e-9);
+    assert_double_near (a.height, b.height, 1e-9);
     assert_int_equal (wa, wb);
     assert_int_equal (ha, hb);
     assert_memory_equal (ia, ib, (gsize) wa * ha);
@@ -403,14 +404,14 @@ test_layout_and_scale_bar (void **state)
   assert_true (tp_arraydoc_layout (lut, &options, &L, &error));
   g_assert_no_error (error);
   /* The array's squares start at the margin; this array is wider than the caption. */
-  assert_float_equal (L.origin[0], 7.0 + 0.5 * content_w, 1e-9);
-  assert_float_equal (L.origin[1], 7.0 + 0.5 * content_h, 1e-9);
-  assert_float_equal (L.width, content_w + 14.0, 1e-9);
-  assert_float_equal (L.scale_bar[1], 7.0 + content_h + 5.0 + 2.0, 1e-9);
+  assert_double_near (L.origin[0], 7.0 + 0.5 * content_w, 1e-9);
+  assert_double_near (L.origin[1], 7.0 + 0.5 * content_h, 1e-9);
+  assert_double_near (L.width, content_w + 14.0, 1e-9);
+  assert_double_near (L.scale_bar[1], 7.0 + content_h + 5.0 + 2.0, 1e-9);
   assert_true (L.scale_bar[0] >= 7.0 && L.scale_bar[0] < 9.0);
   assert_true (L.height > L.scale_bar[1] + 7.0);
-  assert_float_equal (L.mm_per_unit, 1.0, 0.0);
-  assert_float_equal (L.label_height, 0.0, 0.0);
+  assert_double_near (L.mm_per_unit, 1.0, 0.0);
+  assert_double_near (L.label_height, 0.0, 0.0);
 
   /* A row 0.65 mm above the bar's bottom edge crosses every tick and nothing else: ticks at
    * 0, 1, ..., 12 and 12.5 mm. A tick's edges follow from the coverage of its end pixels (it
@@ -431,7 +432,7 @@ test_layout_and_scale_bar (void **state)
       if (fabs (0.5 * (left + right) - expected * ppm) > TICK_CENTROID_PX)
         fail_msg ("tick %d at %.4f px, want %.4f", ticks, 0.5 * (left + right),
             expected * ppm);
-      assert_float_equal (right - left, 0.1 * ppm, 2 * TICK_CENTROID_PX);
+      assert_double_near (right - left, 0.1 * ppm, 2 * TICK_CENTROID_PX);
       ticks++;
     }
   }
@@ -458,7 +459,7 @@ test_labels (void **state)
   assert_true (tp_arraydoc_layout (lut, &options, &L, &error));
   g_assert_no_error (error);
   /* 0.7 mm between the squares (pitch 3.7, squares 3.0): font size 0.7 / 1.5. */
-  assert_float_equal (L.label_height, 0.7 / 1.5, 1e-9);
+  assert_double_near (L.label_height, 0.7 / 1.5, 1e-9);
   labelled = tp_arraydoc_render_gray8 (lut, &options, ppm, &w, &h, &error);
   g_assert_no_error (error);
 
@@ -488,13 +489,13 @@ test_labels (void **state)
   g_clear_error (&error);
   options.label_height = 0.5;
   assert_true (tp_arraydoc_layout (lut, &options, &L, &error));
-  assert_float_equal (L.label_height, 0.5, 0.0);
+  assert_double_near (L.label_height, 0.5, 0.0);
   /* A single row has nothing below: a quarter of the square. */
   tp_lut_free (lut);
   lut = grid ("tag36h11", 1, 3, 2.4, 1.3, 0);
   options.label_height = 0.0;
   assert_true (tp_arraydoc_layout (lut, &options, &L, &error));
-  assert_float_equal (L.label_height, 0.75, 1e-12);
+  assert_double_near (L.label_height, 0.75, 1e-12);
   tp_lut_free (lut);
 }
 
@@ -534,15 +535,15 @@ assert_svg_size (const char *path, const TpArrayDocLayout *L)
   assert_string_equal (unit, "pt");
   h = svg_length (text, "height", unit);
   assert_string_equal (unit, "pt");
-  assert_float_equal (w * 25.4 / 72.0, L->width, 1e-5);
-  assert_float_equal (h * 25.4 / 72.0, L->height, 1e-5);
+  assert_double_near (w * 25.4 / 72.0, L->width, 1e-5);
+  assert_double_near (h * 25.4 / 72.0, L->height, 1e-5);
   assert_non_null (viewbox);
   assert_int_equal (sscanf (viewbox, "viewBox=\"%lf %lf %lf %lf\"", &vb[0], &vb[1], &vb[2],
           &vb[3]), 4);
-  assert_float_equal (vb[0], 0.0, 0.0);
-  assert_float_equal (vb[1], 0.0, 0.0);
-  assert_float_equal (vb[2], w, 1e-9);
-  assert_float_equal (vb[3], h, 1e-9);
+  assert_double_near (vb[0], 0.0, 0.0);
+  assert_double_near (vb[1], 0.0, 0.0);
+  assert_double_near (vb[2], w, 1e-9);
+  assert_double_near (vb[3], h, 1e-9);
   /* Outlines only: no text elements, no strokes. */
   assert_null (strstr (text, "<text"));
   assert_null (strstr (text, "stroke-width"));
@@ -574,10 +575,10 @@ assert_pdf_size (const char *path, const TpArrayDocLayout *L)
   assert_int_equal (sscanf (box, "/MediaBox [ %lf %lf %lf %lf ]", &b[0], &b[1], &b[2], &b[3]),
       4);
   assert_null (find_bytes (box + 1, length - (box + 1 - data), "/MediaBox"));
-  assert_float_equal (b[0], 0.0, 0.0);
-  assert_float_equal (b[1], 0.0, 0.0);
-  assert_float_equal (b[2] * 25.4 / 72.0, L->width, 1e-5);
-  assert_float_equal (b[3] * 25.4 / 72.0, L->height, 1e-5);
+  assert_double_near (b[0], 0.0, 0.0);
+  assert_double_near (b[1], 0.0, 0.0);
+  assert_double_near (b[2] * 25.4 / 72.0, L->width, 1e-5);
+  assert_double_near (b[3] * 25.4 / 72.0, L->height, 1e-5);
   g_free (data);
 }
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-calib.c — camera and array calibration on rendered views of a 9×9 tag36h11 array.
  *
  * A small camera (800×640 px, f = 4000 px, radial and tangential distortion) sees the paper's
@@ -39,12 +40,6 @@
 #define MOVED_DX 0.040
 #define MOVED_DY -0.030
 #define MOVED_RZ_DEG 0.5
-
-#define assert_near(a, b, tol) do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (tol))) \
-      fail_msg ("%s = %.10g, %s = %.10g, tolerance %g", #a, a_, #b, b_, (double) (tol)); \
-  } while (0)
 
 #define assert_error(err, c) do { \
     if ((err) == NULL || (err)->domain != TAGPOSE_ERROR || (err)->code != (c)) \
@@ -228,7 +223,7 @@ test_fixed_principal_point (void **state)
   assert_null (error);
   cam = tp_calib_get_camera (c);
   print_camera ("opencv, fixed centre", c);
-  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
   assert_true (cam->K[0] == cam->K[4]);
   assert_true (cam->K[2] == CENTRE_X && cam->K[5] == CENTRE_Y);
   assert_int_equal (cam->n_dist, 5);
@@ -246,7 +241,7 @@ test_fixed_principal_point (void **state)
     view_pose ((int) i, &truth_pose);
     assert_true (vi.solved);
     assert_true (vi.rms_px < 0.3);
-    assert_near (vi.array_in_camera.t[2], truth_pose.t[2], 0.1);
+    assert_double_near (vi.array_in_camera.t[2], truth_pose.t[2], 0.1);
   }
   assert_false (tp_calib_get_view (c, N_VIEWS, &(TpCalibViewInfo) { 0 }));
   tp_calib_free (c);
@@ -267,9 +262,9 @@ test_free_principal_point (void **state)
   assert_true (tp_calib_camera (c, &o, &error));
   cam = tp_calib_get_camera (c);
   print_camera ("opencv, free centre", c);
-  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
-  assert_near (cam->K[2], OFFSET_X, PP_TOL_PX);
-  assert_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
+  assert_double_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam->K[2], OFFSET_X, PP_TOL_PX);
+  assert_double_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
   truth_camera (&truth, OFFSET_X, OFFSET_Y);
   assert_true (image_difference_px (&truth, cam) < 0.3);
 
@@ -277,9 +272,9 @@ test_free_principal_point (void **state)
   o.bundle = TRUE;
   assert_true (tp_calib_camera (c, &o, &error));
   print_camera ("ceres huber, free centre", c);
-  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
-  assert_near (cam->K[2], OFFSET_X, PP_TOL_PX);
-  assert_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
+  assert_double_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam->K[2], OFFSET_X, PP_TOL_PX);
+  assert_double_near (cam->K[5], OFFSET_Y, PP_TOL_PX);
   tp_calib_free (c);
 }
 
@@ -333,7 +328,7 @@ test_outliers (void **state)
   assert_true (tp_calib_camera (c, &o, &error));
   print_camera ("opencv with rejection", c);
   cam = tp_calib_get_camera (c);
-  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
   for (guint i = 0; i < tp_calib_n_views (c); i++) {
     TpCalibViewInfo vi;
     tp_calib_get_view (c, i, &vi);
@@ -345,7 +340,7 @@ test_outliers (void **state)
   o.bundle = TRUE;
   assert_true (tp_calib_camera (c, &o, &error));
   print_camera ("ceres huber, no rejection", c);
-  assert_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam->K[0] / CAM_F, 1.0, FOCAL_TOL);
   for (guint i = 0; i < tp_calib_n_views (c); i++) {
     TpCalibViewInfo vi;
     tp_calib_get_view (c, i, &vi);
@@ -389,7 +384,7 @@ test_distance (void **state)
   assert_null (error);
   print_camera ("eq. (17)", c);
   print_message ("eq. (17): b = %.4f px (%+.4f %%)\n", b, 100 * (b / CAM_F - 1));
-  assert_near (b / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (b / CAM_F, 1.0, FOCAL_TOL);
   assert_true (tp_calib_get_camera (c)->K[0] == b);
   assert_true (tp_calib_get_camera (c)->K[4] == b);
 
@@ -402,7 +397,7 @@ test_distance (void **state)
   {
     double b_long;
     assert_true (tp_calib_distance (c, &o, &ref, 1, L + 1.0, PIXEL_MM, &b_long, &error));
-    assert_near (b_long - b, 1.0 / (ref_pose.t[2] / CAM_F + PIXEL_MM), 0.5);
+    assert_double_near (b_long - b, 1.0 / (ref_pose.t[2] / CAM_F + PIXEL_MM), 0.5);
   }
 
   /* Bad arguments. */
@@ -456,7 +451,7 @@ test_displaced_tag (void **state)
   assert_true (tp_calib_array (c, &o, &error));
   assert_null (error);
   print_camera ("camera with the array", c);
-  assert_near (tp_calib_get_camera (c)->K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (tp_calib_get_camera (c)->K[0] / CAM_F, 1.0, FOCAL_TOL);
 
   /* The gauge keeps the mean of the refined tags' corners where the LUT has it, so the moved
    * tag's shift d shows as d·(1 - 1/n) and every other refined tag moves by -d/n. */
@@ -481,7 +476,7 @@ test_displaced_tag (void **state)
           1000 * ti.shift[2], 1000 * MOVED_DX, 1000 * MOVED_DY, ti.rotation_deg, MOVED_RZ_DEG,
           ti.n_views);
       assert_int_equal (ti.n_views, N_VIEWS);
-      assert_near (ti.rotation_deg, MOVED_RZ_DEG, 0.02);
+      assert_double_near (ti.rotation_deg, MOVED_RZ_DEG, 0.02);
       moved_raw_um = 1000 * raw;
       moved_gauged_um = 1000 * gauged;
     } else {
@@ -509,8 +504,8 @@ test_displaced_tag (void **state)
   {
     const TpLutTag *moved = tp_lut_find (corrected, MOVED_TAG);
     const TpLutTag *nominal = tp_lut_find (f->lut, MOVED_TAG);
-    assert_near (moved->tag_in_array.t[0] - nominal->tag_in_array.t[0], MOVED_DX, 0.003);
-    assert_near (moved->size, nominal->size, 1e-9);
+    assert_double_near (moved->tag_in_array.t[0] - nominal->tag_in_array.t[0], MOVED_DX, 0.003);
+    assert_double_near (moved->size, nominal->size, 1e-9);
   }
   tp_lut_free (corrected);
   tp_test_rmtree (dir);
@@ -535,8 +530,8 @@ test_displaced_tag (void **state)
       print_message ("camera held: tag %d shift %.2f %.2f %.2f um\n", ti.id,
           1000 * ti.shift[0], 1000 * ti.shift[1], 1000 * ti.shift[2]);
       assert_true (ti.refined);
-      assert_near (ti.shift[0], MOVED_DX * (1 - 1.0 / n_refined), 0.001);
-      assert_near (ti.shift[1], MOVED_DY * (1 - 1.0 / n_refined), 0.001);
+      assert_double_near (ti.shift[0], MOVED_DX * (1 - 1.0 / n_refined), 0.001);
+      assert_double_near (ti.shift[1], MOVED_DY * (1 - 1.0 / n_refined), 0.001);
     }
   tp_calib_free (c);
   tp_lut_free (truth_lut);
@@ -596,7 +591,7 @@ test_tool (void **state)
   assert_non_null (strstr (out, "centred-14.png"));
   g_free (out);
   assert_true (tp_camera_load (cam_path, &cam, &error));
-  assert_near (cam.K[0] / CAM_F, 1.0, FOCAL_TOL);
+  assert_double_near (cam.K[0] / CAM_F, 1.0, FOCAL_TOL);
   assert_true (cam.K[2] == CENTRE_X && cam.K[5] == CENTRE_Y);
   assert_int_equal (cam.n_dist, 5);
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-camera.c — pinhole + OpenCV distortion model, and calibration files. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -14,13 +15,6 @@
 #include "tp-test-util.h"
 #include <tagpose/tp-camera.h>
 #include <tagpose/tp-error.h>
-
-/* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
-#define assert_near(a, b, tol) do {                                               \
-    double a_ = (a), b_ = (b);                                                    \
-    if (!(fabs (a_ - b_) <= (tol)))                                               \
-      fail_msg ("%s = %.17g, expected %.17g within %g", #a, a_, b_, (double) (tol)); \
-  } while (0)
 
 /* A strong, complete coefficient set; the first n of it give the 5-, 8- and 12-coefficient
  * models. k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4 tx ty. */
@@ -52,17 +46,17 @@ test_pinhole_known (void **state)
   assert_false (tp_camera_has_distortion (&cam));
 
   tp_camera_project (&cam, NULL, pts, 2, uv);
-  assert_near (uv[0], 640 + 1000 * 0.1, 1e-12);
-  assert_near (uv[1], 480 + 1100 * 0.2, 1e-12);
-  assert_near (uv[2], 640, 1e-12);
-  assert_near (uv[3], 480, 1e-12);
+  assert_double_near (uv[0], 640 + 1000 * 0.1, 1e-12);
+  assert_double_near (uv[1], 480 + 1100 * 0.2, 1e-12);
+  assert_double_near (uv[2], 640, 1e-12);
+  assert_double_near (uv[3], 480, 1e-12);
 
   /* (1,2,10) -> (-2+1, 1-2, 15) = (-1, -1, 15); (0,0,1) -> (1, -2, 6); (3,4,-5) -> z = 0. */
   tp_camera_project (&cam, &pose, pts, 3, uv);
-  assert_near (uv[0], 640 - 1000.0 / 15, 1e-9);
-  assert_near (uv[1], 480 - 1100.0 / 15, 1e-9);
-  assert_near (uv[2], 640 + 1000.0 / 6, 1e-9);
-  assert_near (uv[3], 480 - 2200.0 / 6, 1e-9);
+  assert_double_near (uv[0], 640 - 1000.0 / 15, 1e-9);
+  assert_double_near (uv[1], 480 - 1100.0 / 15, 1e-9);
+  assert_double_near (uv[2], 640 + 1000.0 / 6, 1e-9);
+  assert_double_near (uv[3], 480 - 2200.0 / 6, 1e-9);
   assert_true (isnan (uv[4]) && isnan (uv[5]));
 }
 
@@ -122,8 +116,8 @@ test_project_formula (void **state)
     for (int i = 0; i < 4; i++) {
       double xd, yd;
       reference_distort (k, pts[3 * i] / pts[3 * i + 2], pts[3 * i + 1] / pts[3 * i + 2], &xd, &yd);
-      assert_near (uv[2 * i], 1000 * xd + 640.5, 1e-9);
-      assert_near (uv[2 * i + 1], 1010 * yd + 479.25, 1e-9);
+      assert_double_near (uv[2 * i], 1000 * xd + 640.5, 1e-9);
+      assert_double_near (uv[2 * i + 1], 1010 * yd + 479.25, 1e-9);
     }
   }
 }
@@ -155,7 +149,7 @@ test_project_matches_opencv (void **state)
     init_distorted (&cam, ref[s].n_dist);
     tp_camera_project (&cam, NULL, pts, 3, uv);
     for (int i = 0; i < 6; i++)
-      assert_near (uv[i], ref[s].uv[i], 1e-9);
+      assert_double_near (uv[i], ref[s].uv[i], 1e-9);
   }
 }
 
@@ -187,11 +181,11 @@ test_undistort_round_trip (void **state)
     for (int i = 0; i < N; i++) {
       double ray[2];
       /* The lens moves these points by up to ~100 px. */
-      assert_near (und[2 * i], ideal[2 * i], 1e-8);
-      assert_near (und[2 * i + 1], ideal[2 * i + 1], 1e-8);
+      assert_double_near (und[2 * i], ideal[2 * i], 1e-8);
+      assert_double_near (und[2 * i + 1], ideal[2 * i + 1], 1e-8);
       tp_camera_pixel_to_ray (&cam, uv[2 * i], uv[2 * i + 1], ray);
-      assert_near (ray[0], pts[3 * i] / pts[3 * i + 2], 1e-11);
-      assert_near (ray[1], pts[3 * i + 1] / pts[3 * i + 2], 1e-11);
+      assert_double_near (ray[0], pts[3 * i] / pts[3 * i + 2], 1e-11);
+      assert_double_near (ray[1], pts[3 * i + 1] / pts[3 * i + 2], 1e-11);
     }
     /* In place. */
     tp_camera_undistort_points (&cam, uv, N, uv);
@@ -210,10 +204,10 @@ test_undistort_without_distortion_is_copy (void **state)
   cam.n_dist = 5;   /* five zeros: still no distortion */
   tp_camera_undistort_points (&cam, uv, 3, out);
   for (int i = 0; i < 6; i++)
-    assert_near (out[i], uv[i], 1e-12);
+    assert_double_near (out[i], uv[i], 1e-12);
   tp_camera_pixel_to_ray (&cam, 1640.5, -530.75, ray);
-  assert_near (ray[0], 1.0, 1e-15);
-  assert_near (ray[1], -1.0, 1e-15);
+  assert_double_near (ray[0], 1.0, 1e-15);
+  assert_double_near (ray[1], -1.0, 1e-15);
 }
 
 /* Pure barrel k1 = -0.5: r_d = r (1 - r²/2) peaks at r_d = 0.544 (r = 0.816). A pixel further
@@ -232,9 +226,9 @@ test_undistort_beyond_fold_is_nan (void **state)
   /* 0.5 = r (1 - r²/2) on the inner branch. */
   {
     double r = (out[2] - 640) / 1000;
-    assert_near (r * (1 - r * r / 2), 0.5, 1e-12);
+    assert_double_near (r * (1 - r * r / 2), 0.5, 1e-12);
     assert_true (r < sqrt (2.0 / 3.0));
-    assert_near (out[3], 480, 1e-12);
+    assert_double_near (out[3], 480, 1e-12);
   }
 }
 
@@ -251,12 +245,12 @@ test_load_h811 (void **state)
   assert_null (error);
   assert_int_equal (cam.width, 2448);
   assert_int_equal (cam.height, 2048);
-  assert_near (cam.K[0], 13742.116, 0);
-  assert_near (cam.K[4], 13742.116, 0);
-  assert_near (cam.K[2], 1224, 0);
-  assert_near (cam.K[5], 1024, 0);
-  assert_near (cam.K[8], 1, 0);
-  assert_near (cam.K[1] + cam.K[3] + cam.K[6] + cam.K[7], 0, 0);
+  assert_double_near (cam.K[0], 13742.116, 0);
+  assert_double_near (cam.K[4], 13742.116, 0);
+  assert_double_near (cam.K[2], 1224, 0);
+  assert_double_near (cam.K[5], 1024, 0);
+  assert_double_near (cam.K[8], 1, 0);
+  assert_double_near (cam.K[1] + cam.K[3] + cam.K[6] + cam.K[7], 0, 0);
   assert_int_equal (cam.n_dist, 5);
   assert_false (tp_camera_has_distortion (&cam));
   g_free (path);
@@ -360,8 +354,8 @@ test_load_good_variants (void **state)
     if (!tp_camera_load (path, &cam, &error))
       fail_msg ("%s: %s", cases[i].name, error->message);
     assert_int_equal (cam.n_dist, cases[i].n_dist);
-    assert_near (cam.K[0], 1000, 0);
-    assert_near (cam.K[5], 480, 0);
+    assert_double_near (cam.K[0], 1000, 0);
+    assert_double_near (cam.K[5], 480, 0);
     assert_int_equal (cam.width, 1280);
     g_free (path);
   }

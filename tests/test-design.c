@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-design.c — the paper's design equations (3)–(10) and the sweep of the travel. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -12,17 +13,10 @@
 #include <tagpose/tp-design.h>
 #include <tagpose/tp-error.h>
 
-/* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
-#define assert_near(a, b, tol) do {                                               \
-    double a_ = (a), b_ = (b);                                                    \
-    if (!(fabs (a_ - b_) <= (tol)))                                               \
-      fail_msg ("%s = %.17g, expected %.17g within %g", #a, a_, b_, (double) (tol)); \
-  } while (0)
-
 /* The paper prints its numbers with 2 decimals (3 for 1.065 µm): a value reproduces a
  * printed one when it rounds to it. */
 #define assert_rounds_to(value, printed, decimals) \
-  assert_near ((value), (printed), 0.5 * pow (10.0, -(decimals)) + 1e-12)
+  assert_double_near ((value), (printed), 0.5 * pow (10.0, -(decimals)) + 1e-12)
 
 #define H811_L_X (2448 * 3.45e-3)
 #define H811_L_Y (2048 * 3.45e-3)
@@ -50,24 +44,24 @@ test_h811_formulas (void **state)
   tp_design_params_init_h811 (&p, TP_DESIGN_H811_FORMULA);
   compute_ok (&p, &d);
   assert_true (d.thin_lens);
-  assert_near (d.sensor_mm[0], 8.4456, 1e-12);
-  assert_near (d.sensor_mm[1], 7.0656, 1e-12);
-  assert_near (d.distance_mm, 48.0, 0);
-  assert_near (d.image_distance_mm, 35.0 * 48.0 / 13.0, 1e-12);
-  assert_near (d.scale, 13.0 / 35.0, 1e-15);
-  assert_near (d.fov_mm[0], 13.0 / 35.0 * 8.4456, 1e-12);   /* 3.1369 mm, not 13.03 */
-  assert_near (d.fov_mm[1], 13.0 / 35.0 * 7.0656, 1e-12);   /* 2.6244 mm, not 10.91 */
-  assert_near (d.epsilon_mm, 2.0 * d.fov_mm[0] / 2448, 1e-15);
-  assert_near (d.ata_mm[0], d.fov_mm[0] + 34.0, 1e-12);
-  assert_near (d.ata_mm[1], d.fov_mm[1] + 32.0, 1e-12);
+  assert_double_near (d.sensor_mm[0], 8.4456, 1e-12);
+  assert_double_near (d.sensor_mm[1], 7.0656, 1e-12);
+  assert_double_near (d.distance_mm, 48.0, 0);
+  assert_double_near (d.image_distance_mm, 35.0 * 48.0 / 13.0, 1e-12);
+  assert_double_near (d.scale, 13.0 / 35.0, 1e-15);
+  assert_double_near (d.fov_mm[0], 13.0 / 35.0 * 8.4456, 1e-12);   /* 3.1369 mm, not 13.03 */
+  assert_double_near (d.fov_mm[1], 13.0 / 35.0 * 7.0656, 1e-12);   /* 2.6244 mm, not 10.91 */
+  assert_double_near (d.epsilon_mm, 2.0 * d.fov_mm[0] / 2448, 1e-15);
+  assert_double_near (d.ata_mm[0], d.fov_mm[0] + 34.0, 1e-12);
+  assert_double_near (d.ata_mm[1], d.fov_mm[1] + 32.0, 1e-12);
   /* Eq. (9): t_b = 8 (tag36h11's width_at_border), g_max = 48 + 6.5. */
   assert_int_equal (d.tag_bits, 8);
   assert_int_equal (d.tag_total_bits, 10);
-  assert_near (d.g_max_mm, 54.5, 1e-12);
-  assert_near (d.t_min_mm, 3.45e-3 * 2 * 8 * (54.5 - 35.0) / 35.0, 1e-15);
+  assert_double_near (d.g_max_mm, 54.5, 1e-12);
+  assert_double_near (d.t_min_mm, 3.45e-3 * 2 * 8 * (54.5 - 35.0) / 35.0, 1e-15);
   /* Eq. (10): 2 × 2 tags of 2.4 mm need 7.2 mm, more than this FOV. */
-  assert_near (d.spacing_mm[0], (d.fov_mm[0] - 3 * 2.4) / 2, 1e-12);
-  assert_near (d.t_max_mm[1], d.fov_mm[1] / 3, 1e-12);
+  assert_double_near (d.spacing_mm[0], (d.fov_mm[0] - 3 * 2.4) / 2, 1e-12);
+  assert_double_near (d.t_max_mm[1], d.fov_mm[1] / 3, 1e-12);
   assert_true (d.tag_too_large);
   assert_false (d.tag_too_small);
 }
@@ -84,15 +78,15 @@ test_h811_paper_numbers (void **state)
   tp_design_params_init_h811 (&p, TP_DESIGN_H811_CALIBRATED);
   compute_ok (&p, &d);
   assert_false (d.thin_lens);
-  assert_near (d.image_distance_mm, 13742.116 * 3.45e-3, 1e-12);
-  assert_near (d.fov_mm[0], H811_L_X * d.distance_mm / d.image_distance_mm, 1e-12);
+  assert_double_near (d.image_distance_mm, 13742.116 * 3.45e-3, 1e-12);
+  assert_double_near (d.fov_mm[0], H811_L_X * d.distance_mm / d.image_distance_mm, 1e-12);
   assert_rounds_to (d.fov_mm[0], 13.03, 2);
   assert_rounds_to (d.fov_mm[1], 10.91, 2);
   assert_rounds_to (d.epsilon_mm * 1e3, 10.65, 2);
   assert_rounds_to (d.ata_mm[0], 47.03, 2);
   assert_rounds_to (d.ata_mm[1], 42.91, 2);
   /* Eq. (9) with the fixed camera's scale at g_max. */
-  assert_near (d.t_min_mm, 3.45e-3 * 2 * 8 * (d.distance_mm + 6.5) / d.image_distance_mm,
+  assert_double_near (d.t_min_mm, 3.45e-3 * 2 * 8 * (d.distance_mm + 6.5) / d.image_distance_mm,
       1e-15);
   /* The paper's 2.4 mm tags with its 1.3 mm gap leave 2 × 2 in view: 1.3 <= D. */
   assert_false (d.tag_too_large);
@@ -141,16 +135,16 @@ test_spacer (void **state)
   double b = 1.0 / (1.0 / 35.0 - 1.0 / 100.0);
   double g2 = 1.0 / (1.0 / 35.0 - 1.0 / (b + 10.0));
   assert_true (d.thin_lens);
-  assert_near (d.distance_mm, g2, 1e-12);                   /* 77.47 mm, not the paper's 48 */
-  assert_near (d.image_distance_mm, b + 10.0, 1e-12);
-  assert_near (d.fov_mm[0], (g2 / 35.0 - 1.0) * H811_L_X, 1e-12);
-  assert_near (d.fov_mm[0], H811_L_X * g2 / (b + 10.0), 1e-12);
+  assert_double_near (d.distance_mm, g2, 1e-12);            /* 77.47 mm, not the paper's 48 */
+  assert_double_near (d.image_distance_mm, b + 10.0, 1e-12);
+  assert_double_near (d.fov_mm[0], (g2 / 35.0 - 1.0) * H811_L_X, 1e-12);
+  assert_double_near (d.fov_mm[0], H811_L_X * g2 / (b + 10.0), 1e-12);
 
   /* b from a calibration without the spacer: b + w = 60 images g' = 35·60/25 = 84 mm. */
   p.image_distance_mm = 50.0;
   compute_ok (&p, &d);
-  assert_near (d.distance_mm, 84.0, 1e-12);
-  assert_near (d.fov_mm[1], 1.4 * H811_L_Y, 1e-12);
+  assert_double_near (d.distance_mm, 84.0, 1e-12);
+  assert_double_near (d.fov_mm[1], 1.4 * H811_L_Y, 1e-12);
 }
 
 /* Eq. (6) with a colour camera and sub-pixeling; eq. (9) with other families. */
@@ -166,22 +160,22 @@ test_eta_spx_and_families (void **state)
   p.eta = 3.0;
   p.spx = 0.25;
   compute_ok (&p, &d);
-  assert_near (d.epsilon_mm, 3.0 * 0.25 * d.fov_mm[0] / 2448, 1e-15);
-  assert_near (d.epsilon_mm, 0.375 * d36.epsilon_mm, 1e-15);
+  assert_double_near (d.epsilon_mm, 3.0 * 0.25 * d.fov_mm[0] / 2448, 1e-15);
+  assert_double_near (d.epsilon_mm, 0.375 * d36.epsilon_mm, 1e-15);
 
   /* tagStandard41h12: 5 modules across the black square's edge, 9 across the whole tag. */
   p.family = "tagStandard41h12";
   compute_ok (&p, &d);
   assert_int_equal (d.tag_bits, 5);
   assert_int_equal (d.tag_total_bits, 9);
-  assert_near (d.t_min_mm, d36.t_min_mm * 5.0 / 8.0, 1e-15);
+  assert_double_near (d.t_min_mm, d36.t_min_mm * 5.0 / 8.0, 1e-15);
   p.family = "tag16h5";
   compute_ok (&p, &d);
   assert_int_equal (d.tag_bits, 6);
   assert_int_equal (d.tag_total_bits, 8);
   p.sampling = 3.0;
   compute_ok (&p, &d);
-  assert_near (d.t_min_mm, d36.t_min_mm * 6.0 / 8.0 * 1.5, 1e-15);
+  assert_double_near (d.t_min_mm, d36.t_min_mm * 6.0 / 8.0 * 1.5, 1e-15);
 }
 
 /* Tag size: t_min when none is given, flags when too small or too large. */
@@ -195,7 +189,7 @@ test_tag_size (void **state)
   tp_design_params_init_h811 (&p, TP_DESIGN_H811_CALIBRATED);
   p.tag_mm = 0.0;
   compute_ok (&p, &d);
-  assert_near (d.tag_mm, d.t_min_mm, 0);
+  assert_double_near (d.tag_mm, d.t_min_mm, 0);
   assert_false (d.tag_too_small);
   p.tag_mm = 0.9 * d.t_min_mm;
   compute_ok (&p, &d);
@@ -204,14 +198,14 @@ test_tag_size (void **state)
   p.tag_mm = 2.4;
   p.n_x = p.n_y = 3;
   compute_ok (&p, &d);
-  assert_near (d.spacing_mm[1], (d.fov_mm[1] - 4 * 2.4) / 3, 1e-12);
+  assert_double_near (d.spacing_mm[1], (d.fov_mm[1] - 4 * 2.4) / 3, 1e-12);
   assert_false (d.tag_too_large);
   p.n_x = p.n_y = 4;
   compute_ok (&p, &d);
   assert_true (d.tag_too_large);
   /* At the nearest distance the fixed camera sees (g - T_z)/g of the FOV. */
-  assert_near (d.fov_near_mm[0], d.fov_mm[0] * (d.distance_mm - 6.5) / d.distance_mm, 1e-12);
-  assert_near (d.spacing_near_mm[0], (d.fov_near_mm[0] - 5 * 2.4) / 4, 1e-12);
+  assert_double_near (d.fov_near_mm[0], d.fov_mm[0] * (d.distance_mm - 6.5) / d.distance_mm, 1e-12);
+  assert_double_near (d.spacing_near_mm[0], (d.fov_near_mm[0] - 5 * 2.4) / 4, 1e-12);
 }
 
 static void
@@ -277,8 +271,9 @@ test_new_array (void **state)
     double span_x = last->corners[1][0] - first->corners[0][0];
     double span_y = last->corners[0][1] - first->corners[3][1];
     double pitch = 2.4 + gap;
-    assert_near (first->size, 2.4, 0);
-    assert_near (tp_lut_get (lut, 1)->tag_in_array.t[0] - first->tag_in_array.t[0], pitch, 1e-9);
+    assert_double_near (first->size, 2.4, 0);
+    assert_double_near (tp_lut_get (lut, 1)->tag_in_array.t[0] - first->tag_in_array.t[0], pitch,
+        1e-9);
     assert_true (span_x >= d.ata_mm[0] && span_x - pitch < d.ata_mm[0]);
     assert_true (span_y >= d.ata_mm[1] && span_y - pitch < d.ata_mm[1]);
     assert_string_equal (lut->family, "tag36h11");
@@ -329,8 +324,8 @@ assert_results_equal (const TpDesignSweepResult *a, const TpDesignSweepResult *b
   assert_int_equal (a->grid, b->grid);
   assert_int_equal (a->poses_without_block, b->poses_without_block);
   for (int k = 0; k < 6; k++) {
-    assert_near (a->worst_pose[k], b->worst_pose[k], 0);
-    assert_near (a->worst_block_pose[k], b->worst_block_pose[k], 0);
+    assert_double_near (a->worst_pose[k], b->worst_pose[k], 0);
+    assert_double_near (a->worst_block_pose[k], b->worst_block_pose[k], 0);
   }
 }
 
@@ -460,9 +455,9 @@ test_sweep_h811_translations (void **state)
   assert_int_equal (r.poses_without_tag, 0);
   assert_true (r.poses_without_block > 0);
   /* Worst at a corner of the travel, nearest to the camera. */
-  assert_near (fabs (r.worst_pose[0]), 17.0, 1e-12);
-  assert_near (fabs (r.worst_pose[1]), 16.0, 1e-12);
-  assert_near (r.worst_pose[2], -6.5, 1e-12);
+  assert_double_near (fabs (r.worst_pose[0]), 17.0, 1e-12);
+  assert_double_near (fabs (r.worst_pose[1]), 16.0, 1e-12);
+  assert_double_near (r.worst_pose[2], -6.5, 1e-12);
   tp_lut_free (lut);
 
   /* data/h811.lut is that array. */
@@ -507,7 +502,7 @@ test_sweep_rotation (void **state)
     assert_int_equal (r.poses_without_tag, 3 - cases[i].in_view);
     assert_int_equal (r.max_tags, 1);
     if (cases[i].in_view < 3)
-      assert_near (fabs (r.worst_pose[5]), cases[i].rz, 1e-12);
+      assert_double_near (fabs (r.worst_pose[5]), cases[i].rz, 1e-12);
   }
   tp_lut_free (lut);
 
@@ -667,8 +662,8 @@ test_new_array_keeps_block (void **state)
     double gap = MIN (d.spacing_near_mm[0], d.spacing_near_mm[1]) + (wider ? 0.2 : 0.0);
     TpLut *lut = tp_design_new_array (&d, wider ? gap : -1.0, &error);
     assert_non_null (lut);
-    assert_near (tp_lut_get (lut, 1)->tag_in_array.t[0] - tp_lut_get (lut, 0)->tag_in_array.t[0],
-        1.0 + gap, 1e-9);
+    assert_double_near (tp_lut_get (lut, 1)->tag_in_array.t[0]
+        - tp_lut_get (lut, 0)->tag_in_array.t[0], 1.0 + gap, 1e-9);
     sweep_ok (&cam, lut, d.distance_mm, &s, &r);
     if (wider)
       assert_true (r.poses_without_block > 0);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-detect.c — the libapriltag wrapper: parity with libapriltag, border drop, families. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -18,12 +19,6 @@
 /* A small camera looking at 10 mm tags from 100 mm: tags ~60 px wide. */
 #define IMG_W 320
 #define IMG_H 240
-
-#define assert_near(a, b, tol) do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (tol))) \
-      fail_msg ("%s = %.17g, %s = %.17g, tolerance %g", #a, a_, #b, b_, (double) (tol)); \
-  } while (0)
 
 #define assert_error(err, dom, c) do { \
     if ((err) == NULL || (err)->domain != (dom) || (err)->code != (c)) \
@@ -153,11 +148,11 @@ test_parity (void **state)
       assert_int_equal (d->hamming, ad->hamming);
       assert_true (d->decision_margin == ad->decision_margin);
       for (int c = 0; c < 4; c++) {
-        assert_near (d->corners[c][0], ad->p[c][0] - 0.5, 1e-9);
-        assert_near (d->corners[c][1], ad->p[c][1] - 0.5, 1e-9);
+        assert_double_near (d->corners[c][0], ad->p[c][0] - 0.5, 1e-9);
+        assert_double_near (d->corners[c][1], ad->p[c][1] - 0.5, 1e-9);
       }
-      assert_near (d->center[0], ad->c[0] - 0.5, 1e-9);
-      assert_near (d->center[1], ad->c[1] - 0.5, 1e-9);
+      assert_double_near (d->center[0], ad->c[0] - 0.5, 1e-9);
+      assert_double_near (d->center[1], ad->c[1] - 0.5, 1e-9);
       /* IMG_H maps the tag square to OpenCV pixels: corner c at (∓1, ±1) as libapriltag orders
        * them, the centre at (0, 0). */
       static const double sq[5][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 }, { 0, 0 } };
@@ -167,8 +162,8 @@ test_parity (void **state)
         double u = (h[0] * sq[c][0] + h[1] * sq[c][1] + h[2]) / w;
         double v = (h[3] * sq[c][0] + h[4] * sq[c][1] + h[5]) / w;
         const double *want = c < 4 ? d->corners[c] : d->center;
-        assert_near (u, want[0], 1e-9);
-        assert_near (v, want[1], 1e-9);
+        assert_double_near (u, want[0], 1e-9);
+        assert_double_near (v, want[1], 1e-9);
       }
     }
     apriltag_detections_destroy (found);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-element-apriltagdetect.c — the apriltagdetect element in a GstHarness. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -18,6 +19,7 @@
 
 #include "tagpose-meta.h"
 #include "tp-test-util.h"
+#include "tp-test-gst.h"
 
 /* Small frames keep the tests fast. The width is not a multiple of 4, so every format's luma
  * stride is larger than the width: a detector reading with the wrong stride sees a sheared
@@ -35,13 +37,6 @@
  * come out up to 1/8 px inside (libapriltag's refinement samples the gradient one pixel either
  * side). Still well below the 0.5 px a wrong pixel convention would add. */
 #define DEFAULT_TOLERANCE_PX 0.25
-
-#define assert_double_near(a, b, eps) \
-  do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (eps))) \
-      fail_msg ("%s = %.6f, expected %.6f (tolerance %g)", #a, a_, b_, (double) (eps)); \
-  } while (0)
 
 typedef struct {
   double corners[4][2];   /* libapriltag order, OpenCV pixel convention */
@@ -527,6 +522,88 @@ test_camera_bad_file (void **state)
   gst_object_unref (pipe);
 }
 
+/* The camera file is read at start: a new path while playing is refused with a warning naming
+ * the property and both paths, the property reads back the file in use, and the corners are
+ * still refined through its lens. Set in READY, the new path is taken. */
+static void
+test_camera_fixed_while_running (void **state)
+{
+  GError *error = NULL;
+  TpCamera cam, pinhole;
+  TpPose pose;
+  TpRenderParams rp;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
+  char *dir = tp_test_tmpdir ();
+  char *lens_path = g_build_filename (dir, "lens.yml", NULL);
+  char *pinhole_path = g_build_filename (dir, "pinhole.yml", NULL);
+  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  GstBus *bus = gst_bus_new ();
+  double want[4][2], worst = 0;
+  gchar *camera;
+
+  /* The lens of test_camera_lens_model, and the same camera without distortion. */
+  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 300, 300, 159.5, 119.5);
+  pinhole = cam;
+  cam.n_dist = 5;
+  cam.dist[0] = -0.35;
+  cam.dist[1] = 0.12;
+  assert_true (tp_camera_save (&cam, lens_path, &error));
+  assert_true (tp_camera_save (&pinhole, pinhole_path, &error));
+  tp_pose_from_xyz_euler_deg (12, 8, 100, 4, -3, 9, &pose);
+  tp_render_params_init (&rp);
+  assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
+
+  gst_element_set_bus (h->element, bus);
+  assert_int_equal (gst_element_set_state (h->element, GST_STATE_NULL), GST_STATE_CHANGE_SUCCESS);
+  g_object_set (h->element, "quad-decimate", 1.0f, "camera", lens_path, NULL);
+  assert_int_not_equal (gst_element_set_state (h->element, GST_STATE_PLAYING),
+      GST_STATE_CHANGE_FAILURE);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=320,height=240,framerate=30/1");
+
+  g_object_set (h->element, "camera", pinhole_path, NULL);
+  assert_change_refused (bus, "camera", lens_path, pinhole_path);
+  g_object_set (h->element, "camera", NULL, NULL);
+  assert_change_refused (bus, "camera", lens_path, "(unset)");
+  /* The path in use is no change. */
+  g_object_set (h->element, "camera", lens_path, NULL);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING));
+  g_object_get (h->element, "camera", &camera, NULL);
+  assert_string_equal (camera, lens_path);
+  g_free (camera);
+
+  /* Still the lens: through the pinhole model the corners would be ~0.2 px off. */
+  GstBuffer *out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
+  TagposeDetectionMeta *meta = gst_buffer_get_tagpose_detection_meta (out);
+  assert_non_null (meta);
+  assert_int_equal (meta->n_tags, 1);
+  tp_camera_project (&cam, &pose, &tp_lut_get (lut, 0)->corners[0][0], 4, &want[0][0]);
+  for (int c = 0; c < 4; c++)
+    worst = MAX (worst, hypot (meta->tags[0].corners[c][0] - want[c][0],
+            meta->tags[0].corners[c][1] - want[c][1]));
+  assert_true (worst < 0.02);
+  gst_buffer_unref (out);
+
+  /* Stopped, the element takes the new path without a word. */
+  assert_int_equal (gst_element_set_state (h->element, GST_STATE_READY), GST_STATE_CHANGE_SUCCESS);
+  g_object_set (h->element, "camera", pinhole_path, NULL);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING));
+  g_object_get (h->element, "camera", &camera, NULL);
+  assert_string_equal (camera, pinhole_path);
+  g_free (camera);
+
+  gst_harness_teardown (h);
+  /* Drop the queued messages: they hold the element, which holds the bus. */
+  gst_bus_set_flushing (bus, TRUE);
+  gst_object_unref (bus);
+  tp_test_rmtree (dir);
+  g_free (lens_path);
+  g_free (pinhole_path);
+  g_free (dir);
+  g_free (plane);
+  tp_lut_free (lut);
+}
+
 /* ---- Formats converted to 8 bits: GRAY16_LE, YUY2, UYVY ----
  *
  * A tag rendered by tp_render into 8 bits is expanded into each format; when the element's
@@ -1010,6 +1087,7 @@ main (void)
     cmocka_unit_test (test_detector_error),
     cmocka_unit_test (test_camera_lens_model),
     cmocka_unit_test (test_camera_bad_file),
+    cmocka_unit_test (test_camera_fixed_while_running),
     cmocka_unit_test (test_gray16_bit_depths),
     cmocka_unit_test (test_gray16_explicit_mismatch),
     cmocka_unit_test (test_gray16_auto_grows),

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-element-madfuse.c — the madfuse element on hand-made pose metas.
  *
  * Per-tag poses scatter by a few micrometres about a known pose; the expected fused values are
@@ -520,6 +521,76 @@ test_property_defaults (void **state)
   assert_int_equal (min_tags, 1);
 }
 
+/* center-x / center-y accept every value of their range [-1, G_MAXDOUBLE], and each is used:
+ * eq. (11) divides the tag centres by the optical centre, so a positive value is the centre
+ * and 0 or less (the default -1, and 0) take the image centre from the caps. */
+static void
+test_center_xy_range (void **state)
+{
+  Fixture *fx = *state;
+  GParamSpecDouble *spec = G_PARAM_SPEC_DOUBLE (g_object_class_find_property
+      (G_OBJECT_GET_CLASS (fx->h->element), "center-x"));
+  const double img_cx = (WIDTH - 1) / 2.0, img_cy = (HEIGHT - 1) / 2.0;
+  const struct { double x, y, cx, cy; } cases[] = {
+    {0, 0, img_cx, img_cy},
+    {spec->minimum, spec->minimum, img_cx, img_cy},     /* -1, the default */
+    {-0.5, 0, img_cx, img_cy},
+    {0, 200, img_cx, 200},
+    {600, 0, 600, img_cy},
+    {G_MINDOUBLE, 1, G_MINDOUBLE, 1},                   /* the smallest positive centre */
+    {spec->maximum, spec->maximum, spec->maximum, spec->maximum},
+  };
+  TagposeTagPose poses[N_WEIGHTED];
+
+  assert_true (spec->minimum == -1.0 && spec->maximum == G_MAXDOUBLE);
+  make_weighted (poses);
+  gst_util_set_object_arg (G_OBJECT (fx->h->element), "weighting", "center");
+  for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
+    double w[N_WEIGHTED], x, y;
+
+    g_object_set (fx->h->element, "center-x", cases[i].x, "center-y", cases[i].y, NULL);
+    g_object_get (fx->h->element, "center-x", &x, "center-y", &y, NULL);
+    assert_true (x == cases[i].x && y == cases[i].y);
+    for (guint k = 0; k < N_WEIGHTED; k++)
+      w[k] = center_weight (-0.4, 1.0, cases[i].cx, cases[i].cy, poses[k].center);
+    check_weighted (fx->h, w);
+  }
+  assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_ERROR));
+}
+
+/* The ends of the center-m (<= 0) and center-wmax ranges give the eq. (11) weighted mean, never
+ * a NaN pose. */
+static void
+test_center_weight_range (void **state)
+{
+  Fixture *fx = *state;
+  GObjectClass *klass = G_OBJECT_GET_CLASS (fx->h->element);
+  GParamSpecDouble *m_spec =
+      G_PARAM_SPEC_DOUBLE (g_object_class_find_property (klass, "center-m"));
+  GParamSpecDouble *w_spec =
+      G_PARAM_SPEC_DOUBLE (g_object_class_find_property (klass, "center-wmax"));
+  const double ms[] = { m_spec->minimum, -0.4, m_spec->maximum };
+  const double wmaxs[] = { w_spec->minimum, 1.0, w_spec->maximum };
+  const double cx = (WIDTH - 1) / 2.0, cy = (HEIGHT - 1) / 2.0;
+  TagposeTagPose poses[N_WEIGHTED];
+
+  assert_true (m_spec->minimum == -G_MAXDOUBLE && m_spec->maximum == 0.0);
+  assert_true (w_spec->minimum == 0.0 && w_spec->maximum == 1e6);
+  make_weighted (poses);
+  gst_util_set_object_arg (G_OBJECT (fx->h->element), "weighting", "center");
+  for (guint i = 0; i < G_N_ELEMENTS (ms); i++)
+    for (guint j = 0; j < G_N_ELEMENTS (wmaxs); j++) {
+      double w[N_WEIGHTED], m, wmax;
+
+      g_object_set (fx->h->element, "center-m", ms[i], "center-wmax", wmaxs[j], NULL);
+      g_object_get (fx->h->element, "center-m", &m, "center-wmax", &wmax, NULL);
+      assert_true (m == ms[i] && wmax == wmaxs[j]);
+      for (guint k = 0; k < N_WEIGHTED; k++)
+        w[k] = center_weight (ms[i], wmaxs[j], cx, cy, poses[k].center);
+      check_weighted (fx->h, w);
+    }
+}
+
 int
 main (void)
 {
@@ -539,6 +610,8 @@ main (void)
     cmocka_unit_test_setup_teardown (test_no_tags, setup, teardown),
     cmocka_unit_test_setup_teardown (test_no_pose_meta_warns_once, setup, teardown),
     cmocka_unit_test_setup_teardown (test_property_defaults, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_center_xy_range, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_center_weight_range, setup, teardown),
   };
 
   gst_init (NULL, NULL);

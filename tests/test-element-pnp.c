@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-element-pnp.c — the pnp element on crafted detection metas.
  *
  * The corners of the data/h811.lut tags are projected through data/h811-camera.yml at a known
@@ -18,6 +19,7 @@
 #include <tagpose-meta.h>
 
 #include "tp-test-util.h"
+#include "tp-test-gst.h"
 
 /* Noise-free corners: 10 nm (EPnP, the least exact solver, is within 5 nm here) is 50 times
  * below the paper's smallest resolved step, and a 0.5 px convention slip moves the pose by
@@ -547,6 +549,52 @@ test_paths_fixed_while_running (void **state)
   gst_harness_teardown (h);
 }
 
+/* A new tag-lut or camera while playing is refused with a warning naming the property and both
+ * paths; the properties read back the files in use, the poses are still solved with them, and
+ * a restart loads them again (the refused paths would not load). */
+static void
+test_paths_change_refused_while_playing (void **state)
+{
+  Fixture *fx = *state;
+  GstHarness *h = new_harness (fx, "sqpnp", "per-tag", fx->cam.width, fx->cam.height);
+  char *other_lut = write_tmp (fx, "other.lut", "not a LUT\n");
+  char *other_cam = write_tmp (fx, "other.yml", "not a camera\n");
+  gchar *lut, *camera;
+  GstBuffer *out;
+  TagposePoseMeta *meta;
+
+  g_object_set (h->element, "tag-lut", other_lut, NULL);
+  assert_change_refused (fx->bus, "tag-lut", fx->lut_path, other_lut);
+  g_object_set (h->element, "camera", other_cam, NULL);
+  assert_change_refused (fx->bus, "camera", fx->camera_path, other_cam);
+  /* The paths in use are no change. */
+  g_object_set (h->element, "tag-lut", fx->lut_path, "camera", fx->camera_path, NULL);
+  assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
+  g_object_get (h->element, "tag-lut", &lut, "camera", &camera, NULL);
+  assert_string_equal (lut, fx->lut_path);
+  assert_string_equal (camera, fx->camera_path);
+  g_free (lut);
+  g_free (camera);
+
+  out = push_detections (fx, h, "tag36h11", fx->tags, fx->n_tags);
+  meta = gst_buffer_get_tagpose_pose_meta (out);
+  assert_non_null (meta);
+  assert_int_equal (meta->n_unknown, 0);
+  assert_int_equal (meta->n_tag_poses, fx->n_tags);
+  for (guint i = 0; i < meta->n_tag_poses; i++)
+    assert_pose_near (&meta->tag_poses[i].array_in_camera, &fx->truth);
+  gst_buffer_unref (out);
+
+  assert_int_equal (gst_element_set_state (h->element, GST_STATE_READY),
+      GST_STATE_CHANGE_SUCCESS);
+  assert_int_not_equal (gst_element_set_state (h->element, GST_STATE_PLAYING),
+      GST_STATE_CHANGE_FAILURE);
+  assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_ERROR));
+  gst_harness_teardown (h);
+  g_free (other_lut);
+  g_free (other_cam);
+}
+
 int
 main (void)
 {
@@ -562,6 +610,7 @@ main (void)
     cmocka_unit_test_setup_teardown (test_caps_size_warning, setup, teardown),
     cmocka_unit_test_setup_teardown (test_bad_files, setup, teardown),
     cmocka_unit_test_setup_teardown (test_paths_fixed_while_running, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_paths_change_refused_while_playing, setup, teardown),
   };
 
   gst_init (NULL, NULL);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-element-posesink.c — the posesink element in a GstHarness. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -17,13 +18,7 @@
 #include <tagpose/tp-posecsv.h>
 #include "tagpose-meta.h"
 #include "tp-test-util.h"
-
-#define assert_double_near(a, b, eps) \
-  do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (eps))) \
-      fail_msg ("%s = %.12g, expected %.12g (tolerance %g)", #a, a_, b_, (double) (eps)); \
-  } while (0)
+#include "tp-test-gst.h"
 
 /* The kinds of buffer the sink must handle, one per row of the standard sequence. */
 typedef enum {
@@ -477,7 +472,9 @@ count_warnings (const gchar *domain, GLogLevelFlags level, const gchar *message,
     g_log_default_handler (domain, level, message, data);
 }
 
-/* location and format are fixed while running. */
+/* location, format and frame-numbers are fixed while running: a change is refused with a
+ * warning on the bus naming the property and both values (no g_warning); the properties read
+ * back the values in use and the rows go on to the file opened at start, as CSV. */
 static void
 test_location_fixed_while_running (void **state)
 {
@@ -485,21 +482,49 @@ test_location_fixed_while_running (void **state)
   char *path = g_build_filename (dir, "p.csv", NULL);
   char *other = g_build_filename (dir, "other.csv", NULL);
   GstHarness *h = new_harness (path, NULL);
-  gchar *location;
+  GstBus *bus = gst_bus_new ();
+  gchar *location, *contents, *header, **lines;
+  gint format, format_in_use;
   guint handler;
 
+  gst_element_set_bus (h->element, bus);
+  g_object_get (h->element, "format", &format_in_use, NULL);
   n_warnings = 0;
   handler = g_log_set_handler (NULL, G_LOG_LEVEL_WARNING, count_warnings, NULL);
   g_object_set (h->element, "location", other, NULL);
+  g_object_set (h->element, "location", NULL, NULL);
   gst_util_set_object_arg (G_OBJECT (h->element), "format", "jsonl");
+  gst_util_set_object_arg (G_OBJECT (h->element), "frame-numbers", "timestamp");
+  /* The values in use are no change. */
+  g_object_set (h->element, "location", path, NULL);
+  gst_util_set_object_arg (G_OBJECT (h->element), "format", "csv");
   g_log_remove_handler (NULL, handler);
-  assert_int_equal (n_warnings, 2);
-  g_object_get (h->element, "location", &location, NULL);
+  assert_int_equal (n_warnings, 0);
+  assert_change_refused (bus, "location", path, other);
+  assert_change_refused (bus, "location", path, "stdout");
+  assert_change_refused (bus, "format", "csv", "jsonl");
+  assert_change_refused (bus, "frame-numbers", "auto", "timestamp");
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING));
+  g_object_get (h->element, "location", &location, "format", &format, NULL);
   assert_string_equal (location, path);
+  assert_int_equal (format, format_in_use);
   g_free (location);
+
   assert_int_equal (gst_harness_push (h, make_buffer (NO_META, 0)), GST_FLOW_OK);
   gst_harness_teardown (h);
+  /* Drop the queued messages: they hold the element, which holds the bus. */
+  gst_bus_set_flushing (bus, TRUE);
+  gst_object_unref (bus);
   assert_false (g_file_test (other, G_FILE_TEST_EXISTS));
+  contents = read_file (path);
+  header = g_strconcat (tp_pose_csv_header (), "\n", NULL);
+  assert_true (g_str_has_prefix (contents, header));
+  /* The header and one row. */
+  lines = g_strsplit (contents, "\n", -1);
+  assert_int_equal (g_strv_length (lines), 3);
+  g_strfreev (lines);
+  g_free (header);
+  g_free (contents);
 
   g_free (other);
   g_free (path);

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-fakecam.c — tagpose-fakecam and aravissrc end to end, on loopback only.
  *
  * The test process first moves into a private network namespace holding only lo (unshare
@@ -35,11 +36,15 @@
 
 #include "tp-test-util.h"
 
-/* The joint-mode limits of tests/test-pipeline.c (µm, degrees). */
-#define MAX_XY_UM 1.0
-#define MAX_Z_UM 5.0
-#define MAX_RXY_DEG 0.03
-#define MAX_RZ_DEG 0.003
+/* Limits on the |error| of every frame (sqpnp, joint mode), x y z in µm, rx ry rz in degrees:
+ * about 3x the worst measured on the frames of the test (as test-pipeline's limits), rounded up
+ * to two digits. The worst measured, x y z rx ry rz, were
+ *   test_pipeline_accuracy (noise 2 DN, frames 0-5):
+ *     0.00487 0.00508 0.139 um, 0.00214 0.00120 0.000160 deg
+ *   test_packet_loss (no noise, over runs that had frames of all three positions):
+ *     0.00022 0.00106 0.0082 um, 0.000102 0.000094 0.000011 deg */
+static const double MAX_ERR_NOISY[6] = { 0.015, 0.016, 0.42, 0.0065, 0.0036, 0.00049 };
+static const double MAX_ERR_CLEAN[6] = { 0.00065, 0.0032, 0.025, 0.00031, 0.00029, 0.000033 };
 
 /* Every wait in these tests is for an event (a line, a frame, a register, EOS); this bound only
  * stops a hung test (tp-test-util.h). */
@@ -113,6 +118,7 @@ typedef struct {
   FakeCam fc;
   GstElement *pipe;
   Grabbed grab;          /* frames of start_grabbing()'s fakesink */
+  GstElement *src;       /* start_grabbing()'s aravissrc, owned */
   ArvCamera *triggered;  /* aravissrc's camera while it waits for a trigger, owned */
   int saved_stderr;      /* >= 0 while stderr goes to a file */
 } Fixture;
@@ -309,10 +315,12 @@ wrap_deg (double d)
   return remainder (d, 360.0);
 }
 
-/* Every measured row has its frame in @truth, a pose, and meets the joint limits. */
+/* Every measured row has its frame in @truth, a pose, and each axis of its error within @max
+ * (x y z µm, rx ry rz degrees). */
 static void
-score_rows (GArray *meas, GArray *truth)
+score_rows (GArray *meas, GArray *truth, const double max[6])
 {
+  static const char *const names[6] = { "x", "y", "z", "rx", "ry", "rz" };
   double worst[6] = { 0 };
 
   assert_true (meas->len > 0);
@@ -331,15 +339,16 @@ score_rows (GArray *meas, GArray *truth)
       e[k] = fabs (mxyz[k] - txyz[k]) * 1000.0;
       e[3 + k] = fabs (wrap_deg (meul[k] - teul[k]));
     }
-    for (int k = 0; k < 6; k++)
+    for (int k = 0; k < 6; k++) {
       worst[k] = MAX (worst[k], e[k]);
-    if (e[0] > MAX_XY_UM || e[1] > MAX_XY_UM || e[2] > MAX_Z_UM || e[3] > MAX_RXY_DEG
-        || e[4] > MAX_RXY_DEG || e[5] > MAX_RZ_DEG)
-      fail_msg ("frame %" G_GUINT64_FORMAT ": error x %.3f y %.3f z %.3f um, rx %.4f ry %.4f "
-          "rz %.5f deg over the limits", m->frame, e[0], e[1], e[2], e[3], e[4], e[5]);
+      if (!(e[k] <= max[k]))
+        fail_msg ("frame %" G_GUINT64_FORMAT ": error x %.4g y %.4g z %.4g um, rx %.4g ry %.4g "
+            "rz %.4g deg; %s is over its limit %g", m->frame, e[0], e[1], e[2], e[3], e[4], e[5],
+            names[k], max[k]);
+    }
   }
-  print_message ("%u frames scored; worst |error| x %.3f y %.3f z %.3f um, rx %.4f ry %.4f "
-      "rz %.5f deg\n", meas->len, worst[0], worst[1], worst[2], worst[3], worst[4], worst[5]);
+  print_message ("%u frames scored; worst |error| x %.4g y %.4g z %.4g um, rx %.4g ry %.4g "
+      "rz %.4g deg\n", meas->len, worst[0], worst[1], worst[2], worst[3], worst[4], worst[5]);
 }
 
 /* ---- Tests ---- */
@@ -393,6 +402,7 @@ stop_pipeline (Fixture *f)
     arv_camera_set_frame_rate (f->triggered, 10.0, NULL);
     g_clear_object (&f->triggered);
   }
+  g_clear_object (&f->src);
   if (f->pipe == NULL)
     return;
   gst_element_set_state (f->pipe, GST_STATE_NULL);
@@ -426,7 +436,7 @@ truth_option (Fixture *f, char **path)
 }
 
 /* The issue's figure: the full 2448×2048 frames through GigE, scored against the camera's
- * ground truth with test-pipeline's limits; no frame lost; the camera clock at the frame rate
+ * ground truth with MAX_ERR_NOISY; no frame lost; the camera clock at the frame rate
  * the caps asked for (AcquisitionFrameRate). */
 static void
 test_pipeline_accuracy (void **state)
@@ -464,7 +474,10 @@ test_pipeline_accuracy (void **state)
     assert_int_equal (t->pts_ns, (gint64) i * 400000000);
     assert_int_equal (m->pts_ns - g_array_index (meas, TpPoseRow, 0).pts_ns, t->pts_ns);
   }
-  score_rows (meas, truth_rows);
+  /* The frames asked for; those after them (how many arrive before the pipeline stops varies)
+   * are not scored, so that the worst error is the same on every run. */
+  g_array_set_size (meas, N_FRAMES);
+  score_rows (meas, truth_rows, MAX_ERR_NOISY);
   print_message ("end to end at 2448x2048: %u frames in %.2f s = %.2f fps (camera asked for "
       "2.5 fps, every frame rendered with its own noise)\n", st.n_rows,
       (st.last_us - st.first_us) / 1e6, (st.n_rows - 1) / ((st.last_us - st.first_us) / 1e6));
@@ -581,7 +594,7 @@ test_packet_loss (void **state)
       "range; its totals: n_completed_buffers %" G_GUINT64_FORMAT ", n_failures %"
       G_GUINT64_FORMAT ", n_missing_frames %" G_GUINT64_FORMAT "\n", meas->len, missing, last,
       n_failed, acc.n_completed, acc.n_failures, acc.n_missing_frames);
-  score_rows (meas, truth_rows);
+  score_rows (meas, truth_rows, MAX_ERR_CLEAN);
 
   g_hash_table_destroy (acc.completed);
   g_hash_table_destroy (acc.failed);
@@ -650,6 +663,9 @@ start_grabbing (Fixture *f, const char *src_props, const char *caps)
   sink = gst_bin_get_by_name (GST_BIN (f->pipe), "grab");
   g_signal_connect (sink, "handoff", G_CALLBACK (on_handoff), &f->grab);
   gst_object_unref (sink);
+  /* Found before it plays: aravissrc holds its object lock while it waits for a frame, and
+   * gst_bin_get_by_name() takes each child's lock to read its name. */
+  f->src = gst_bin_get_by_name (GST_BIN (f->pipe), "src");
   assert_int_not_equal (gst_element_set_state (f->pipe, GST_STATE_PLAYING),
       GST_STATE_CHANGE_FAILURE);
 }
@@ -755,7 +771,6 @@ test_software_trigger (void **state)
   const char *args[] = { "--pose=" BASE_POSE, NULL };
   GError *error = NULL;
   ArvCamera *camera;
-  GstElement *src;
   Grabbed *g = &f->grab;
   gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
   char *out;
@@ -765,9 +780,7 @@ test_software_trigger (void **state)
   start_grabbing (f,
       "features=\"AcquisitionFrameRate=120 TriggerMode=On TriggerSource=Software\"",
       "video/x-raw,format=GRAY8,width=256,height=256,framerate=1/60");
-  src = gst_bin_get_by_name (GST_BIN (f->pipe), "src");
-  g_object_get (src, "camera", &f->triggered, NULL);
-  gst_object_unref (src);
+  g_object_get (f->src, "camera", &f->triggered, NULL);
   camera = f->triggered;
   assert_non_null (camera);
   /* Until aravissrc has started the acquisition: a trigger before it would be lost. */

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-fusion.c — MAD outlier rejection, weighted pose mean, rotation mean, moving average. */
 #include <stdarg.h>
 #include <stddef.h>

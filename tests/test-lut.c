@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-lut.c — tag look-up tables: grids, corner fits, loading, saving. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -15,13 +16,6 @@
 #include <tagpose/tp-error.h>
 #include <tagpose/tp-lut.h>
 
-/* |a - b| <= tol for doubles (cmocka's assert_float_equal works in float). */
-#define assert_near(a, b, tol) do {                                               \
-    double a_ = (a), b_ = (b);                                                    \
-    if (!(fabs (a_ - b_) <= (tol)))                                               \
-      fail_msg ("%s = %.17g, expected %.17g within %g", #a, a_, b_, (double) (tol)); \
-  } while (0)
-
 #define DEG (G_PI / 180.0)
 
 
@@ -29,9 +23,9 @@ static void
 assert_poses_near (const TpPose *a, const TpPose *b, double tol_t, double tol_R)
 {
   for (int i = 0; i < 3; i++)
-    assert_near (a->t[i], b->t[i], tol_t);
+    assert_double_near (a->t[i], b->t[i], tol_t);
   for (int i = 0; i < 9; i++)
-    assert_near (a->R[i], b->R[i], tol_R);
+    assert_double_near (a->R[i], b->R[i], tol_R);
 }
 
 /* Tolerances of a tag comparison: position, rotation matrix entries, size, corners. */
@@ -44,12 +38,12 @@ assert_tags_near (const TpLutTag *a, const TpLutTag *b, const TagTolerance *tol)
 {
   assert_int_equal (a->id, b->id);
   assert_int_equal (a->from_corners, b->from_corners);
-  assert_near (a->size, b->size, tol->size);
-  assert_near (a->weight, b->weight, 0);
+  assert_double_near (a->size, b->size, tol->size);
+  assert_double_near (a->weight, b->weight, 0);
   assert_poses_near (&a->tag_in_array, &b->tag_in_array, tol->t, tol->R);
   for (int c = 0; c < 4; c++)
     for (int k = 0; k < 3; k++)
-      assert_near (a->corners[c][k], b->corners[c][k], tol->corners);
+      assert_double_near (a->corners[c][k], b->corners[c][k], tol->corners);
 }
 
 static void
@@ -57,7 +51,7 @@ assert_luts_near (const TpLut *a, const TpLut *b, const TagTolerance *tol)
 {
   assert_string_equal (a->family, b->family);
   assert_string_equal (a->unit, b->unit);
-  assert_near (a->unit_in_mm, b->unit_in_mm, 0);
+  assert_double_near (a->unit_in_mm, b->unit_in_mm, 0);
   assert_true (g_strcmp0 (a->name, b->name) == 0);
   assert_int_equal (tp_lut_size (a), tp_lut_size (b));
   for (guint i = 0; i < tp_lut_size (a); i++)
@@ -71,9 +65,9 @@ test_corner_local (void **state)
   for (int i = 0; i < 4; i++) {
     double c[3];
     tp_tag_corner_local (2.4, i, c);
-    assert_near (c[0], expected[i][0], 1e-15);
-    assert_near (c[1], expected[i][1], 1e-15);
-    assert_near (c[2], 0, 0);
+    assert_double_near (c[0], expected[i][0], 1e-15);
+    assert_double_near (c[1], expected[i][1], 1e-15);
+    assert_double_near (c[2], 0, 0);
   }
 }
 
@@ -89,7 +83,7 @@ test_grid_h811 (void **state)
   assert_int_equal (tp_lut_size (lut), 81);
   assert_string_equal (lut->family, "tag36h11");
   assert_string_equal (lut->unit, "mm");
-  assert_near (lut->unit_in_mm, 1, 0);
+  assert_double_near (lut->unit_in_mm, 1, 0);
 
   for (int id = 0; id < 81; id++) {
     const TpLutTag *t = tp_lut_find (lut, id);
@@ -97,14 +91,14 @@ test_grid_h811 (void **state)
     assert_non_null (t);
     assert_ptr_equal (t, tp_lut_get (lut, id));   /* row-major order */
     assert_int_equal (t->id, id);
-    assert_near (t->size, 2.4, 0);
-    assert_near (t->weight, 1, 0);
+    assert_double_near (t->size, 2.4, 0);
+    assert_double_near (t->weight, 1, 0);
     assert_false (t->from_corners);
-    assert_near (t->tag_in_array.t[0], (c - 4) * 3.7, 1e-12);
-    assert_near (t->tag_in_array.t[1], (r - 4) * 3.7, 1e-12);
-    assert_near (t->tag_in_array.t[2], 0, 0);
+    assert_double_near (t->tag_in_array.t[0], (c - 4) * 3.7, 1e-12);
+    assert_double_near (t->tag_in_array.t[1], (r - 4) * 3.7, 1e-12);
+    assert_double_near (t->tag_in_array.t[2], 0, 0);
     for (int i = 0; i < 9; i++)
-      assert_near (t->tag_in_array.R[i], i % 4 == 0 ? 1 : 0, 0);
+      assert_double_near (t->tag_in_array.R[i], i % 4 == 0 ? 1 : 0, 0);
   }
   assert_null (tp_lut_find (lut, 81));
   assert_null (tp_lut_find (lut, -1));
@@ -115,16 +109,16 @@ test_grid_h811 (void **state)
   t1 = tp_lut_find (lut, 1);
   t9 = tp_lut_find (lut, 9);
   t80 = tp_lut_find (lut, 80);
-  assert_near (t40->corners[0][0], -1.2, 1e-15);
-  assert_near (t40->corners[0][1], 1.2, 1e-15);
-  assert_near (t40->corners[2][0], 1.2, 1e-15);
-  assert_near (t40->corners[2][1], -1.2, 1e-15);
-  assert_near (t1->tag_in_array.t[0] - t0->tag_in_array.t[0], 3.7, 1e-12);
-  assert_near (t9->tag_in_array.t[1] - t0->tag_in_array.t[1], 3.7, 1e-12);
-  assert_near (t0->corners[3][0], -14.8 - 1.2, 1e-12);
-  assert_near (t0->corners[3][1], -14.8 - 1.2, 1e-12);
-  assert_near (t80->corners[1][0], 14.8 + 1.2, 1e-12);
-  assert_near (t80->corners[1][1], 14.8 + 1.2, 1e-12);
+  assert_double_near (t40->corners[0][0], -1.2, 1e-15);
+  assert_double_near (t40->corners[0][1], 1.2, 1e-15);
+  assert_double_near (t40->corners[2][0], 1.2, 1e-15);
+  assert_double_near (t40->corners[2][1], -1.2, 1e-15);
+  assert_double_near (t1->tag_in_array.t[0] - t0->tag_in_array.t[0], 3.7, 1e-12);
+  assert_double_near (t9->tag_in_array.t[1] - t0->tag_in_array.t[1], 3.7, 1e-12);
+  assert_double_near (t0->corners[3][0], -14.8 - 1.2, 1e-12);
+  assert_double_near (t0->corners[3][1], -14.8 - 1.2, 1e-12);
+  assert_double_near (t80->corners[1][0], 14.8 + 1.2, 1e-12);
+  assert_double_near (t80->corners[1][1], 14.8 + 1.2, 1e-12);
   tp_lut_free (lut);
 }
 
@@ -135,14 +129,14 @@ test_grid_even_and_first_id (void **state)
   TpLut *lut = tp_lut_new_grid ("tag16h5", "um", 2, 3, 100, 50, 7, &error);
 
   assert_non_null (lut);
-  assert_near (lut->unit_in_mm, 1e-3, 0);
+  assert_double_near (lut->unit_in_mm, 1e-3, 0);
   assert_int_equal (tp_lut_size (lut), 6);
   assert_null (tp_lut_find (lut, 6));
   /* Tag (1, 2) is id 7 + 1·3 + 2 at x = (2 - 1)·150, y = (1 - 0.5)·150. */
-  assert_near (tp_lut_find (lut, 12)->tag_in_array.t[0], 150, 1e-12);
-  assert_near (tp_lut_find (lut, 12)->tag_in_array.t[1], 75, 1e-12);
-  assert_near (tp_lut_find (lut, 7)->tag_in_array.t[0], -150, 1e-12);
-  assert_near (tp_lut_find (lut, 7)->tag_in_array.t[1], -75, 1e-12);
+  assert_double_near (tp_lut_find (lut, 12)->tag_in_array.t[0], 150, 1e-12);
+  assert_double_near (tp_lut_find (lut, 12)->tag_in_array.t[1], 75, 1e-12);
+  assert_double_near (tp_lut_find (lut, 7)->tag_in_array.t[0], -150, 1e-12);
+  assert_double_near (tp_lut_find (lut, 7)->tag_in_array.t[1], -75, 1e-12);
   tp_lut_free (lut);
 }
 
@@ -203,7 +197,7 @@ test_new_errors (void **state)
       for (guint u = 0; u < G_N_ELEMENTS (units); u++) {
         TpLut *lut = tp_lut_new (families[f], units[u], &error);
         assert_non_null (lut);
-        assert_near (lut->unit_in_mm, in_mm[u], 0);
+        assert_double_near (lut->unit_in_mm, in_mm[u], 0);
         assert_int_equal (tp_lut_size (lut), 0);
         tp_lut_free (lut);
       }
@@ -222,12 +216,12 @@ test_add_tag (void **state)
   tp_pose_from_xyz_euler_deg (10, 20, 3, 0, 0, 90, &pose);
   assert_true (tp_lut_add_tag (lut, 5, 2.0, &pose, 0.5, &error));
   t = tp_lut_find (lut, 5);
-  assert_near (t->corners[0][0], 9, 1e-12);
-  assert_near (t->corners[0][1], 19, 1e-12);
-  assert_near (t->corners[0][2], 3, 1e-12);
-  assert_near (t->corners[1][0], 9, 1e-12);    /* (+1, +1) -> (-1, +1) */
-  assert_near (t->corners[1][1], 21, 1e-12);
-  assert_near (t->weight, 0.5, 0);
+  assert_double_near (t->corners[0][0], 9, 1e-12);
+  assert_double_near (t->corners[0][1], 19, 1e-12);
+  assert_double_near (t->corners[0][2], 3, 1e-12);
+  assert_double_near (t->corners[1][0], 9, 1e-12);    /* (+1, +1) -> (-1, +1) */
+  assert_double_near (t->corners[1][1], 21, 1e-12);
+  assert_double_near (t->weight, 0.5, 0);
 
   assert_false (tp_lut_add_tag (lut, 5, 2.0, &pose, 1, &error));
   assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
@@ -303,8 +297,8 @@ test_add_tag_corners_exact (void **state)
       fail_msg ("pose %u: %s", i, error->message);
     t = tp_lut_find (lut, i);
     assert_true (t->from_corners);
-    assert_near (t->size, 2.4, 1e-12);
-    assert_near (t->weight, 2.0, 0);
+    assert_double_near (t->size, 2.4, 1e-12);
+    assert_double_near (t->weight, 2.0, 0);
     assert_poses_near (&t->tag_in_array, &pose, 1e-12, 1e-12);
     assert_memory_equal (t->corners, c, sizeof (c));   /* measured corners are kept */
   }
@@ -342,7 +336,7 @@ test_add_tag_corners_least_squares (void **state)
 
     assert_true (tp_lut_add_tag_corners (lut, k, (const double (*)[3]) c, 1, &error));
     t = tp_lut_find (lut, k);
-    assert_near (t->size, mean_edge, 1e-12);
+    assert_double_near (t->size, mean_edge, 1e-12);
     /* Close to the truth (noise 0.01 over a lever of 1.2). */
     assert_poses_near (&t->tag_in_array, &pose, 0.02, 0.03);
 
@@ -402,7 +396,7 @@ test_add_tag_corners_degenerate (void **state)
     if (bad[i].message == NULL) {
       if (!ok)
         fail_msg ("%s: %s", bad[i].what, error->message);
-      assert_near (tp_lut_find (lut, i)->size, 2, 1e-15);
+      assert_double_near (tp_lut_find (lut, i)->size, 2, 1e-15);
       continue;
     }
     if (ok)
@@ -586,20 +580,20 @@ test_load_syntax (void **state)
   assert_int_equal (tp_lut_get (lut, 2)->id, 2);
 
   t = tp_lut_find (lut, 3);
-  assert_near (t->size, 2400, 0);
-  assert_near (t->weight, 0.5, 0);
-  assert_near (t->corners[0][0], -1850 - 1200, 1e-9);   /* (-1200, 1200) turned by 90° */
-  assert_near (t->corners[0][1], -1200, 1e-9);
+  assert_double_near (t->size, 2400, 0);
+  assert_double_near (t->weight, 0.5, 0);
+  assert_double_near (t->corners[0][0], -1850 - 1200, 1e-9);   /* (-1200, 1200) turned by 90° */
+  assert_double_near (t->corners[0][1], -1200, 1e-9);
   t = tp_lut_find (lut, 4);
-  assert_near (t->size, 2400, 0);
-  assert_near (t->tag_in_array.t[0], 1850, 0);
+  assert_double_near (t->size, 2400, 0);
+  assert_double_near (t->tag_in_array.t[0], 1850, 0);
   t = tp_lut_find (lut, 2);
   assert_true (t->from_corners);
-  assert_near (t->weight, 2, 0);
-  assert_near (t->size, 2400, 1e-3);
-  assert_near (t->tag_in_array.t[1], 3700, 1e-9);
-  assert_near (t->corners[0][2], 1, 0);
-  assert_near (tp_lut_find (lut, 7)->tag_in_array.t[0], 0, 0);
+  assert_double_near (t->weight, 2, 0);
+  assert_double_near (t->size, 2400, 1e-3);
+  assert_double_near (t->tag_in_array.t[1], 3700, 1e-9);
+  assert_double_near (t->corners[0][2], 1, 0);
+  assert_double_near (tp_lut_find (lut, 7)->tag_in_array.t[0], 0, 0);
 
   tp_lut_free (lut);
   tp_test_rmtree (dir);

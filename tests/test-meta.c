@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-meta.c — TagposeDetectionMeta and TagposePoseMeta: add/get, copy, rescale, tags. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -13,13 +14,6 @@
 
 #include "tagpose-meta.h"
 #include "tp-test-util.h"
-
-#define assert_double_near(a, b, eps) \
-  do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (eps))) \
-      fail_msg ("%s = %.12g, expected %.12g (tolerance %g)", #a, a_, b_, (double) (eps)); \
-  } while (0)
 
 /* Two tags of a 640×480 image; coordinates chosen to be exact in binary. */
 static void

@@ -1,12 +1,14 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-pipeline.c — the four elements end to end on image files.
  *
  * Frames of the paper's H-811 array are rendered through the paper's camera (2448×2048) at random
  * poses (x, y ±5 mm, z ±2 mm about home, rx, ry ±5°, rz ±20°), with sensor noise, and written as
  * PNG. Each solver in both modes then runs
  *   multifilesrc ! pngdec ! apriltagdetect quad-decimate=2 ! pnp ! madfuse ! posesink
- * and tagpose-score checks the poses against the ground truth with the limits below (the issue's
- * acceptance figures for joint sqpnp and per-tag apriltag, applied to every solver). A pad probe
- * checks that no tag cut by the image border reaches a pose.
+ * and the poses are scored against the ground truth, per axis, with each solver's limits below
+ * (about 3x the worst error measured on these frames; tagpose-score checks them too). A pad
+ * probe checks that no tag cut by the image border reaches a pose. Failures are cmocka
+ * failures.
  */
 #include <stdarg.h>
 #include <stddef.h>
@@ -15,6 +17,8 @@
 #include <cmocka.h>
 
 #include <math.h>
+#include <string.h>
+#include <unistd.h>
 #include <gst/gst.h>
 #include <tagpose/tagpose.h>
 #include <tagpose/tagpose-sim.h>
@@ -35,6 +39,12 @@ typedef struct {
 
 static Fixture fx;
 
+/* Fails the test with @error's message when @ok is FALSE. */
+#define assert_ok(ok, error) do { \
+    if (!(ok)) \
+      fail_msg ("%s: %s", #ok, (error) ? (error)->message : "no error set"); \
+  } while (0)
+
 static int
 setup_frames (void **state)
 {
@@ -43,8 +53,8 @@ setup_frames (void **state)
   fx.lut_path = tp_test_data_path ("h811.lut");
   fx.camera_path = tp_test_data_path ("h811-camera.yml");
   fx.lut = tp_lut_load (fx.lut_path, &error);
-  g_assert_no_error (error);
-  g_assert_true (tp_camera_load (fx.camera_path, &fx.cam, &error));
+  assert_ok (fx.lut != NULL, error);
+  assert_ok (tp_camera_load (fx.camera_path, &fx.cam, &error), error);
 
   TpRenderParams rp;
   tp_render_params_init (&rp);
@@ -59,18 +69,19 @@ setup_frames (void **state)
         home_z + g_rand_double_range (rng, -2, 2), g_rand_double_range (rng, -5, 5),
         g_rand_double_range (rng, -5, 5), g_rand_double_range (rng, -20, 20), &fx.truth[i]);
     rp.seed = 1000 + i;
-    g_assert_true (tp_render (fx.lut, &fx.cam, &fx.truth[i], &rp, img, fx.cam.width, &error));
+    assert_ok (tp_render (fx.lut, &fx.cam, &fx.truth[i], &rp, img, fx.cam.width, &error), error);
     char name[32];
     g_snprintf (name, sizeof name, "frame-%05d.png", i);
     char *path = g_build_filename (fx.dir, name, NULL);
-    g_assert_true (tp_write_png_gray8 (path, img, fx.cam.width, fx.cam.height, fx.cam.width, &error));
+    assert_ok (tp_write_png_gray8 (path, img, fx.cam.width, fx.cam.height, fx.cam.width, &error),
+        error);
     g_free (path);
     TpPoseRow row = { .frame = i, .pts_ns = (gint64) i * 100000000, .tags_used = 0,
       .valid = TRUE, .pose = fx.truth[i], .rms_px = 0 };
     tp_pose_row_to_csv (&row, csv);
   }
   fx.truth_path = g_build_filename (fx.dir, "truth.csv", NULL);
-  g_assert_true (g_file_set_contents (fx.truth_path, csv->str, -1, NULL));
+  assert_ok (g_file_set_contents (fx.truth_path, csv->str, -1, &error), error);
   g_string_free (csv, TRUE);
   g_free (img);
   g_rand_free (rng);
@@ -129,20 +140,68 @@ check_tags_probe (GstPad *pad, GstPadProbeInfo *info, gpointer user_data)
   return GST_PAD_PROBE_OK;
 }
 
-/* Runs the pipeline for one solver and mode and scores it with tagpose-score. */
+/* Limits on the worst |error| over the frames of one solver and mode: x, y, z in µm, rx, ry, rz
+ * in degrees (differences of the Euler angles R = Rz·Ry·Rx, as tagpose-score reports them). */
+typedef struct {
+  const char *solver, *mode;
+  double max[6];
+} Limits;
+
+static const char *const axis_names[6] = { "x", "y", "z", "rx", "ry", "rz" };
+static const char *const axis_units[6] = { "um", "um", "um", "deg", "deg", "deg" };
+
+/* In a child before exec: a pending alarm survives exec and kills a hung tool. */
 static void
-run_and_score (const char *solver, const char *mode, const char *limits)
+hang_guard (gpointer data)
+{
+  alarm (TP_TEST_HANG_GUARD_S);
+}
+
+/* Worst |error| per axis of the poses in @csv against the truth; fails on a frame without a
+ * pose. */
+static void
+worst_errors (const char *csv, double worst[6])
 {
   GError *error = NULL;
-  char *csv = g_strdup_printf ("%s/poses-%s-%s.csv", fx.dir, mode, solver);
+  GArray *rows = tp_pose_csv_load (csv, &error);
+  assert_ok (rows != NULL, error);
+  gboolean seen[N_FRAMES] = { FALSE };
+  assert_int_equal (rows->len, N_FRAMES);
+  for (int k = 0; k < 6; k++)
+    worst[k] = 0.0;
+  for (guint i = 0; i < rows->len; i++) {
+    const TpPoseRow *m = &g_array_index (rows, TpPoseRow, i);
+    double mt[3], me[3], tt[3], te[3];
+    if (m->frame >= N_FRAMES || seen[m->frame])
+      fail_msg ("row %u: frame %" G_GUINT64_FORMAT " unexpected or repeated", i, m->frame);
+    seen[m->frame] = TRUE;
+    if (!m->valid)
+      fail_msg ("frame %" G_GUINT64_FORMAT " has no pose", m->frame);
+    tp_pose_to_xyz_euler_deg (&m->pose, mt, me);
+    tp_pose_to_xyz_euler_deg (&fx.truth[m->frame], tt, te);
+    for (int k = 0; k < 3; k++) {
+      worst[k] = MAX (worst[k], fabs (mt[k] - tt[k]) * 1000.0);
+      worst[3 + k] = MAX (worst[3 + k], fabs (remainder (me[k] - te[k], 360.0)));
+    }
+  }
+  g_array_unref (rows);
+}
+
+/* Runs the pipeline for one solver and mode and scores it against @lim, in the test and with
+ * tagpose-score. */
+static void
+run_and_score (const Limits *lim)
+{
+  GError *error = NULL;
+  char *csv = g_strdup_printf ("%s/poses-%s-%s.csv", fx.dir, lim->mode, lim->solver);
   char *desc = g_strdup_printf ("multifilesrc location=\"%s/frame-%%05d.png\" index=0 stop-index=%d "
       "caps=image/png,framerate=10/1 ! pngdec ! video/x-raw,format=GRAY8 "
       "! apriltagdetect name=det quad-decimate=2 nthreads=2 "
       "! pnp tag-lut=\"%s\" camera=\"%s\" solver=%s mode=%s ! madfuse "
       "! posesink location=\"%s\"",
-      fx.dir, N_FRAMES - 1, fx.lut_path, fx.camera_path, solver, mode, csv);
+      fx.dir, N_FRAMES - 1, fx.lut_path, fx.camera_path, lim->solver, lim->mode, csv);
   GstElement *pipe = gst_parse_launch (desc, &error);
-  g_assert_no_error (error);
+  assert_ok (pipe != NULL && error == NULL, error);
 
   ProbeData pd = { 0 };
   GstElement *det = gst_bin_get_by_name (GST_BIN (pipe), "det");
@@ -151,61 +210,116 @@ run_and_score (const char *solver, const char *mode, const char *limits)
   gst_object_unref (pad);
   gst_object_unref (det);
 
-  g_assert_cmpint (gst_element_set_state (pipe, GST_STATE_PLAYING), !=, GST_STATE_CHANGE_FAILURE);
+  assert_int_not_equal (gst_element_set_state (pipe, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
   GstBus *bus = gst_element_get_bus (pipe);
   GstMessage *msg = gst_bus_timed_pop_filtered (bus, TP_TEST_HANG_GUARD_S * GST_SECOND,
       GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
-  g_assert_nonnull (msg);
-  if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR) {
+  if (msg != NULL && GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR)
     gst_message_parse_error (msg, &error, NULL);
-    fail_msg ("pipeline error: %s", error->message);
-  }
-  gst_message_unref (msg);
-  gst_object_unref (bus);
+  /* Stopped before any failure, so that the next test does not run beside it. */
   gst_element_set_state (pipe, GST_STATE_NULL);
   gst_object_unref (pipe);
+  gst_object_unref (bus);
+  if (msg == NULL)
+    fail_msg ("pipeline hung: no EOS in %d s", TP_TEST_HANG_GUARD_S);
+  gst_message_unref (msg);
+  if (error != NULL)
+    fail_msg ("pipeline error: %s", error->message);
 
   /* No tag cut by the border may reach pnp. */
-  g_assert_cmpint (pd.frame, ==, N_FRAMES);
-  g_assert_cmpint (pd.n_checked, >=, 4 * N_FRAMES);
-  g_assert_cmpint (pd.n_cut, ==, 0);
+  assert_int_equal (pd.frame, N_FRAMES);
+  assert_true (pd.n_checked >= 4 * N_FRAMES);
+  assert_int_equal (pd.n_cut, 0);
 
+  /* tagpose-score: its report, and its verdict on the limits (it has one for x and y, one for
+   * rx and ry). */
   const char *tools = g_getenv ("TAGPOSE_TOOLS_DIR");
   char *score = g_build_filename (tools ? tools : "tools", "tagpose-score", NULL);
-  char *cmd = g_strdup_printf ("\"%s\" %s \"%s\" \"%s\"", score, limits, csv, fx.truth_path);
+  char *argv[] = { score,
+    g_strdup_printf ("--max-xy-um=%.17g", MAX (lim->max[0], lim->max[1])),
+    g_strdup_printf ("--max-z-um=%.17g", lim->max[2]),
+    g_strdup_printf ("--max-rxy-deg=%.17g", MAX (lim->max[3], lim->max[4])),
+    g_strdup_printf ("--max-rz-deg=%.17g", lim->max[5]),
+    csv, fx.truth_path, NULL };
   char *out = NULL, *err = NULL;
   int status = -1;
-  g_assert_true (g_spawn_command_line_sync (cmd, &out, &err, &status, &error));
-  print_message ("solver=%s mode=%s\n%s%s", solver, mode, out, err);
-  g_assert_true (g_spawn_check_wait_status (status, NULL));
+  assert_ok (g_spawn_sync (NULL, argv, NULL, G_SPAWN_DEFAULT, hang_guard, NULL, &out, &err,
+          &status, &error), error);
+  print_message ("solver=%s mode=%s\n%s%s", lim->solver, lim->mode, out, err);
+
+  /* Each axis against its own limit. */
+  double worst[6];
+  worst_errors (csv, worst);
+  print_message ("worst |error| over %d frames: x %.4g y %.4g z %.4g um, rx %.4g ry %.4g "
+      "rz %.4g deg\n", N_FRAMES, worst[0], worst[1], worst[2], worst[3], worst[4], worst[5]);
+  for (int k = 0; k < 6; k++)
+    if (!(worst[k] <= lim->max[k]))
+      fail_msg ("solver=%s mode=%s: worst |error| in %s %.4g %s exceeds the limit %g %s",
+          lim->solver, lim->mode, axis_names[k], worst[k], axis_units[k], lim->max[k],
+          axis_units[k]);
+  if (!g_spawn_check_wait_status (status, &error))
+    fail_msg ("tagpose-score: %s", error->message);
   g_free (out);
   g_free (err);
-  g_free (cmd);
+  for (int i = 1; i <= 4; i++)
+    g_free (argv[i]);
   g_free (score);
   g_free (desc);
   g_free (csv);
 }
 
-/* The acceptance limits: joint solves (all corners of all tags in one solve) and per-tag solves
- * fused by madfuse. Every solver is held to the same limits of its mode. */
-#define JOINT_LIMITS "--max-xy-um 1 --max-z-um 5 --max-rxy-deg 0.03 --max-rz-deg 0.003"
-#define PER_TAG_LIMITS "--max-xy-um 3 --max-z-um 30 --max-rxy-deg 0.3 --max-rz-deg 0.01"
+/* The limits, per solver and mode: about 3x the worst error each showed on these frames
+ * (seeded: the same on every run), rounded up to two digits. The worst errors measured, x y z
+ * in um, rx ry rz in degrees, were
+ *   joint   apriltag, sqpnp, iterative  0.0079 0.0041 0.149  0.00164 0.00116 0.000102
+ *           epnp                        0.0057 0.0043 0.160  0.00134 0.00158 0.000175
+ *           ippe, ippe-square           0.0122 0.0041 0.194  0.00191 0.00187 0.000073
+ *   per-tag apriltag                    0.064  0.048  0.99   0.0140  0.0148  0.00036
+ *           sqpnp, iterative            0.0254 0.0145 0.381  0.00532 0.00537 0.00035
+ *           epnp                        0.058  0.049  1.94   0.0126  0.0142  0.00040
+ *           ippe, ippe-square           0.0198 0.0101 0.556  0.00775 0.00401 0.00040
+ * Joint solves use all corners of all tags in one solve; per-tag solves are fused by madfuse.
+ *                                 x um    y um    z um   rx deg   ry deg   rz deg */
+static const Limits limits[] = {
+  { "apriltag", "joint",         { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
+  { "sqpnp", "joint",            { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
+  { "iterative", "joint",        { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
+  { "epnp", "joint",             { 0.018,  0.013,  0.49,  0.0041,  0.0048,  0.00053 } },
+  { "ippe", "joint",             { 0.037,  0.013,  0.59,  0.0058,  0.0057,  0.00023 } },
+  { "ippe-square", "joint",      { 0.037,  0.013,  0.59,  0.0058,  0.0057,  0.00023 } },
+  { "apriltag", "per-tag",       { 0.2,    0.15,   3.0,   0.042,   0.045,   0.0011 } },
+  { "sqpnp", "per-tag",          { 0.077,  0.044,  1.2,   0.016,   0.017,   0.0011 } },
+  { "iterative", "per-tag",      { 0.077,  0.044,  1.2,   0.016,   0.017,   0.0011 } },
+  { "epnp", "per-tag",           { 0.18,   0.15,   5.9,   0.038,   0.043,   0.0012 } },
+  { "ippe", "per-tag",           { 0.06,   0.031,  1.7,   0.024,   0.013,   0.0013 } },
+  { "ippe-square", "per-tag",    { 0.06,   0.031,  1.7,   0.024,   0.013,   0.0013 } },
+};
 
-#define PIPELINE_TEST(name, solver, mode, limits) \
-  static void name (void **state) { run_and_score (solver, mode, limits); }
+static const Limits *
+find_limits (const char *solver, const char *mode)
+{
+  for (guint i = 0; i < G_N_ELEMENTS (limits); i++)
+    if (strcmp (limits[i].solver, solver) == 0 && strcmp (limits[i].mode, mode) == 0)
+      return &limits[i];
+  fail_msg ("no limits for solver=%s mode=%s", solver, mode);
+  return NULL;
+}
 
-PIPELINE_TEST (test_joint_apriltag, "apriltag", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_joint_sqpnp, "sqpnp", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_joint_epnp, "epnp", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_joint_ippe, "ippe", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_joint_ippe_square, "ippe-square", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_joint_iterative, "iterative", "joint", JOINT_LIMITS)
-PIPELINE_TEST (test_per_tag_apriltag, "apriltag", "per-tag", PER_TAG_LIMITS)
-PIPELINE_TEST (test_per_tag_sqpnp, "sqpnp", "per-tag", PER_TAG_LIMITS)
-PIPELINE_TEST (test_per_tag_epnp, "epnp", "per-tag", PER_TAG_LIMITS)
-PIPELINE_TEST (test_per_tag_ippe, "ippe", "per-tag", PER_TAG_LIMITS)
-PIPELINE_TEST (test_per_tag_ippe_square, "ippe-square", "per-tag", PER_TAG_LIMITS)
-PIPELINE_TEST (test_per_tag_iterative, "iterative", "per-tag", PER_TAG_LIMITS)
+#define PIPELINE_TEST(name, solver, mode) \
+  static void name (void **state) { run_and_score (find_limits (solver, mode)); }
+
+PIPELINE_TEST (test_joint_apriltag, "apriltag", "joint")
+PIPELINE_TEST (test_joint_sqpnp, "sqpnp", "joint")
+PIPELINE_TEST (test_joint_epnp, "epnp", "joint")
+PIPELINE_TEST (test_joint_ippe, "ippe", "joint")
+PIPELINE_TEST (test_joint_ippe_square, "ippe-square", "joint")
+PIPELINE_TEST (test_joint_iterative, "iterative", "joint")
+PIPELINE_TEST (test_per_tag_apriltag, "apriltag", "per-tag")
+PIPELINE_TEST (test_per_tag_sqpnp, "sqpnp", "per-tag")
+PIPELINE_TEST (test_per_tag_epnp, "epnp", "per-tag")
+PIPELINE_TEST (test_per_tag_ippe, "ippe", "per-tag")
+PIPELINE_TEST (test_per_tag_ippe_square, "ippe-square", "per-tag")
+PIPELINE_TEST (test_per_tag_iterative, "iterative", "per-tag")
 
 int
 main (void)

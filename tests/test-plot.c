@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-plot.c — line plots: nice ticks, layout, pixels of the drawn series, PNG output. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -19,8 +20,8 @@ assert_ticks (double lo, double hi, int max_ticks, int count, double first, doub
   double got_first = NAN, got_step = NAN;
   int got = tp_plot_nice_ticks (lo, hi, max_ticks, &got_first, &got_step);
   assert_int_equal (got, count);
-  assert_float_equal (got_step, step, 1e-12 * step);
-  assert_float_equal (got_first, first, 1e-9 * step);
+  assert_double_near (got_step, step, 1e-12 * step);
+  assert_double_near (got_first, first, 1e-9 * step);
 }
 
 static void
@@ -105,18 +106,18 @@ test_render_layout_and_pixels (void **state)
   assert_non_null (rgb);
 
   /* x spans the data exactly, y the data [1, 3] padded by 5 % of 2 each side */
-  assert_float_equal (f.x_min, 0.0, 1e-12);
-  assert_float_equal (f.x_max, 10.0, 1e-12);
-  assert_float_equal (f.y_min, 0.9, 1e-12);
-  assert_float_equal (f.y_max, 3.1, 1e-12);
+  assert_double_near (f.x_min, 0.0, 1e-12);
+  assert_double_near (f.x_max, 10.0, 1e-12);
+  assert_double_near (f.y_min, 0.9, 1e-12);
+  assert_double_near (f.y_max, 3.1, 1e-12);
   assert_true (f.left > 20 && f.left < f.right && f.right < 600);
   assert_true (f.top > 20 && f.top < f.bottom && f.bottom < 400);
   tp_plot_frame_to_pixel (&f, f.x_min, f.y_min, &px, &py);
-  assert_float_equal (px, f.left, 1e-9);
-  assert_float_equal (py, f.bottom, 1e-9);
+  assert_double_near (px, f.left, 1e-9);
+  assert_double_near (py, f.bottom, 1e-9);
   tp_plot_frame_to_pixel (&f, f.x_max, f.y_max, &px, &py);
-  assert_float_equal (px, f.right, 1e-9);
-  assert_float_equal (py, f.top, 1e-9);
+  assert_double_near (px, f.right, 1e-9);
+  assert_double_near (py, f.top, 1e-9);
 
   /* the lines where the frame puts them; the gap around the NaN at x = 5 stays empty */
   tp_plot_frame_to_pixel (&f, 2.5, 1.0, &px, &py);
@@ -230,10 +231,10 @@ test_single_value_range (void **state)
   tp_plot_params_init (&params);
   rgb = tp_plot_render_rgb (&params, &s, 1, &f, &error);
   g_assert_no_error (error);
-  assert_float_equal (f.x_min, -0.5, 1e-12);
-  assert_float_equal (f.x_max, 0.5, 1e-12);
-  assert_float_equal (f.y_min, 4.95, 1e-12);
-  assert_float_equal (f.y_max, 5.05, 1e-12);
+  assert_double_near (f.x_min, -0.5, 1e-12);
+  assert_double_near (f.x_max, 0.5, 1e-12);
+  assert_double_near (f.y_min, 4.95, 1e-12);
+  assert_double_near (f.y_max, 5.05, 1e-12);
   g_free (rgb);
 }
 

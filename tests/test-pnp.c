@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-pnp.c — PnP solvers per tag and joint, on synthetic corners of the paper's set-up. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -20,12 +21,6 @@
 #define CAM_F 13742.116
 #define HOME_Z 73.14
 #define N_POSES 12
-
-#define assert_near(a, b, tol) do { \
-    double a_ = (a), b_ = (b); \
-    if (!(fabs (a_ - b_) <= (tol))) \
-      fail_msg ("%s = %.17g, %s = %.17g, tolerance %g", #a, a_, #b, b_, (double) (tol)); \
-  } while (0)
 
 #define assert_error(err, dom, c) do { \
     if ((err) == NULL || (err)->domain != (dom) || (err)->code != (c)) \
@@ -209,8 +204,8 @@ check_per_tag_exact (const Fixture *f, const TpCamera *cam, TpSolver solver, con
       tally_add (&tally, &exact_per_tag[solver], MAX (dt, dt_tag), MAX (dr, dr_tag), tp.rms_px);
       if (!tp_camera_has_distortion (cam)) {
         /* The diagonals meet at the projected centre only without distortion. */
-        assert_near (tp.center_px[0], dets[i].center[0], 1e-6);
-        assert_near (tp.center_px[1], dets[i].center[1], 1e-6);
+        assert_double_near (tp.center_px[0], dets[i].center[0], 1e-6);
+        assert_double_near (tp.center_px[1], dets[i].center[1], 1e-6);
       }
     }
   }
@@ -519,7 +514,7 @@ test_outlier_rejected (void **state)
       assert_int_equal (ref.n_rejected, 0);
       pose_error (&jp.array_in_camera, &ref.array_in_camera, &dt, &dr);
       assert_true (dt < 1e-12 && dr < 1e-10);
-      assert_near (jp.rms_px, ref.rms_px, 1e-12);
+      assert_double_near (jp.rms_px, ref.rms_px, 1e-12);
       assert_true (jp.rms_px < 3 * NOISE_PX);
     }
   }

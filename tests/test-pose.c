@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-pose.c — rigid transforms and rotation conversions. */
 #include <stdarg.h>
 #include <stddef.h>
@@ -63,13 +64,6 @@ rotation_defect (const double R[9])
 }
 
 static void
-assert_near (double a, double b, double tol)
-{
-  if (!(fabs (a - b) <= tol))
-    fail_msg ("%.17g differs from %.17g by more than %g", a, b, tol);
-}
-
-static void
 test_quat_round_trip (void **state)
 {
   GRand *rng = g_rand_new_with_seed (1);
@@ -79,12 +73,12 @@ test_quat_round_trip (void **state)
     assert_true (rotation_defect (R) < 1e-14);
     tp_rot_to_quat (R, q);
     assert_true (q[0] >= 0.0);
-    assert_near (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0, 1e-15);
+    assert_double_near (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0, 1e-15);
     for (int i = 0; i < 4; i++)
       n += q_in[i] * q_in[i];
     sign = q_in[0] >= 0 ? 1.0 : -1.0;
     for (int i = 0; i < 4; i++)
-      assert_near (q[i], sign * q_in[i] / sqrt (n), 1e-14);
+      assert_double_near (q[i], sign * q_in[i] / sqrt (n), 1e-14);
     tp_rot_from_quat (q, R2);
     assert_true (mat_max_diff (R, R2, 9) < 1e-15 * 4);
   }
@@ -104,8 +98,8 @@ test_quat_not_normalised_and_sign (void **state)
   tp_rot_from_quat (qn, R);
   assert_true (mat_max_diff (R, Rz90, 9) < 1e-15);
   tp_rot_to_quat (R, back);
-  assert_near (back[0], sqrt (0.5), 1e-15);
-  assert_near (back[3], sqrt (0.5), 1e-15);
+  assert_double_near (back[0], sqrt (0.5), 1e-15);
+  assert_double_near (back[3], sqrt (0.5), 1e-15);
 }
 
 static void
@@ -115,10 +109,10 @@ test_quat_half_turn (void **state)
   double R[9] = { -1, 0, 0, 0, 1, 0, 0, 0, -1 };   /* 180° about y */
   double q[4];
   tp_rot_to_quat (R, q);
-  assert_near (q[0], 0.0, 1e-16);
-  assert_near (q[1], 0.0, 1e-16);
-  assert_near (q[2], 1.0, 1e-16);
-  assert_near (q[3], 0.0, 1e-16);
+  assert_double_near (q[0], 0.0, 1e-16);
+  assert_double_near (q[1], 0.0, 1e-16);
+  assert_double_near (q[2], 1.0, 1e-16);
+  assert_double_near (q[3], 0.0, 1e-16);
 }
 
 static void
@@ -132,7 +126,7 @@ check_rvec_round_trip (const double r[3], double tol)
   assert_true (mat_max_diff (R, R2, 9) < 1e-14);
   /* |r| <= pi: the vector itself comes back */
   for (int i = 0; i < 3; i++)
-    assert_near (back[i], r[i], tol);
+    assert_double_near (back[i], r[i], tol);
 }
 
 static void
@@ -162,17 +156,17 @@ test_rvec_small_exact (void **state)
   double r[3] = { 1e-10, 0.0, 0.0 }, R[9], back[3];
   double zero[3] = { 0, 0, 0 };
   tp_rot_from_rvec (r, R);
-  assert_near (R[7], 1e-10, 1e-26);
-  assert_near (R[5], -1e-10, 1e-26);
+  assert_double_near (R[7], 1e-10, 1e-26);
+  assert_double_near (R[5], -1e-10, 1e-26);
   tp_rot_to_rvec (R, back);
-  assert_near (back[0], 1e-10, 1e-24);
-  assert_near (back[1], 0.0, 1e-30);
+  assert_double_near (back[0], 1e-10, 1e-24);
+  assert_double_near (back[1], 0.0, 1e-30);
   tp_rot_from_rvec (zero, R);
   tp_rot_to_rvec (R, back);
   for (int i = 0; i < 3; i++) {
-    assert_near (back[i], 0.0, 0.0);
+    assert_double_near (back[i], 0.0, 0.0);
     for (int j = 0; j < 3; j++)
-      assert_near (R[3 * i + j], i == j ? 1.0 : 0.0, 0.0);
+      assert_double_near (R[3 * i + j], i == j ? 1.0 : 0.0, 0.0);
   }
 }
 
@@ -186,14 +180,14 @@ test_rvec_near_pi (void **state)
     tp_rot_from_rvec (r, R);
     tp_rot_to_rvec (R, back);
     n = sqrt (back[0] * back[0] + back[1] * back[1] + back[2] * back[2]);
-    assert_near (n, angles[a], 1e-14);
+    assert_double_near (n, angles[a], 1e-14);
     /* At exactly pi, r and -r are the same rotation; below pi the sign is fixed. */
     if (angles[a] < G_PI) {
       for (int i = 0; i < 3; i++)
-        assert_near (back[i], r[i], 1e-9);
+        assert_double_near (back[i], r[i], 1e-9);
     } else {
       for (int i = 0; i < 3; i++)
-        assert_near (fabs (back[i]), fabs (r[i]), 1e-14);
+        assert_double_near (fabs (back[i]), fabs (r[i]), 1e-14);
     }
   }
 }
@@ -221,8 +215,8 @@ test_known_axes (void **state)
     tp_rot_to_rvec (expect[axis], rv);
     assert_true (mat_max_diff (rv, e, 3) < 1e-15);
     tp_rot_to_quat (expect[axis], q);
-    assert_near (q[0], c, 1e-15);
-    assert_near (q[axis + 1], c, 1e-15);
+    assert_double_near (q[0], c, 1e-15);
+    assert_double_near (q[axis + 1], c, 1e-15);
     /* rotating the next axis: x -> y, y -> z, z -> x */
     {
       double v[3] = { 0, 0, 0 }, out[3], want[3] = { 0, 0, 0 };
@@ -291,12 +285,12 @@ test_euler_gimbal_lock (void **state)
     double R[9], R2[9], rx, ry, rz;
     tp_rot_from_euler (0.4, signs[s] * G_PI / 2, -1.1, R);
     tp_rot_to_euler (R, &rx, &ry, &rz);
-    assert_near (rx, 0.0, 0.0);
-    assert_near (ry, signs[s] * G_PI / 2, 1e-15);
+    assert_double_near (rx, 0.0, 0.0);
+    assert_double_near (ry, signs[s] * G_PI / 2, 1e-15);
     tp_rot_from_euler (rx, ry, rz, R2);
     assert_true (mat_max_diff (R, R2, 9) < 1e-15 * 4);
     /* only rz ∓ rx is determined: -1.1 ∓ 0.4 */
-    assert_near (rz, -1.1 - signs[s] * 0.4, 1e-15 * 4);
+    assert_double_near (rz, -1.1 - signs[s] * 0.4, 1e-15 * 4);
   }
   /* close to, but not at, gimbal lock the matrix still round-trips */
   for (int e = 4; e <= 11; e++) {
@@ -386,8 +380,8 @@ test_angle_between (void **state)
     tp_pose_compose (&pa, &pd, &pb);
     memcpy (Rb, pb.R, sizeof Rb);
     /* relative accuracy near 0, absolute 1e-14 elsewhere */
-    assert_near (tp_rot_angle_between (Ra, Rb), angles[a], fmax (1e-14, angles[a] * 1e-6));
-    assert_near (tp_rot_angle_between (Rb, Ra), angles[a], fmax (1e-14, angles[a] * 1e-6));
+    assert_double_near (tp_rot_angle_between (Ra, Rb), angles[a], fmax (1e-14, angles[a] * 1e-6));
+    assert_double_near (tp_rot_angle_between (Rb, Ra), angles[a], fmax (1e-14, angles[a] * 1e-6));
   }
   g_rand_free (rng);
 }
@@ -412,9 +406,9 @@ test_orthonormalize (void **state)
         for (int l = 0; l < 3; l++)
           H[3 * i + j] += Q[3 * l + i] * M[3 * l + j];
       }
-    assert_near (H[1], H[3], 1e-14);
-    assert_near (H[2], H[6], 1e-14);
-    assert_near (H[5], H[7], 1e-14);
+    assert_double_near (H[1], H[3], 1e-14);
+    assert_double_near (H[2], H[6], 1e-14);
+    assert_double_near (H[5], H[7], 1e-14);
     assert_true (mat_max_diff (Q, R, 9) < 10 * eps);
     /* an exact rotation is left (numerically) alone */
     memcpy (Q, R, sizeof R);
@@ -445,20 +439,20 @@ test_xyz_euler_deg (void **state)
   double xyz[3], e[3];
   tp_pose_from_xyz_euler_deg (1.5, -2.25, 48.0, 10.0, -5.0, 21.0, &p);
   tp_pose_to_xyz_euler_deg (&p, xyz, e);
-  assert_near (xyz[0], 1.5, 0.0);
-  assert_near (xyz[1], -2.25, 0.0);
-  assert_near (xyz[2], 48.0, 0.0);
-  assert_near (e[0], 10.0, 1e-12);
-  assert_near (e[1], -5.0, 1e-12);
-  assert_near (e[2], 21.0, 1e-12);
+  assert_double_near (xyz[0], 1.5, 0.0);
+  assert_double_near (xyz[1], -2.25, 0.0);
+  assert_double_near (xyz[2], 48.0, 0.0);
+  assert_double_near (e[0], 10.0, 1e-12);
+  assert_double_near (e[1], -5.0, 1e-12);
+  assert_double_near (e[2], 21.0, 1e-12);
   /* rz = 90°: x axis to y axis */
   tp_pose_from_xyz_euler_deg (0, 0, 0, 0, 0, 90.0, &p);
-  assert_near (p.R[3], 1.0, 1e-15);
+  assert_double_near (p.R[3], 1.0, 1e-15);
   /* NULL outputs are allowed */
   tp_pose_to_xyz_euler_deg (&p, NULL, e);
-  assert_near (e[2], 90.0, 1e-13);
+  assert_double_near (e[2], 90.0, 1e-13);
   tp_pose_to_xyz_euler_deg (&p, xyz, NULL);
-  assert_near (xyz[0], 0.0, 0.0);
+  assert_double_near (xyz[0], 0.0, 0.0);
 }
 
 int

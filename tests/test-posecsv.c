@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-posecsv.c — pose table rows (CSV, JSON lines) and the CSV loader. */
 #include <stdarg.h>
 #include <stddef.h>

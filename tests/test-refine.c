@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-refine.c — sub-pixel quad refinement on rendered tags: refined corners against the
  * projected LUT corners, from perturbed and from libapriltag seeds, through the paper's camera,
  * a small camera and a distorted one, noise-free and noisy; the homography and centre helpers;

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-render.c — synthetic images: libapriltag finds the rendered corners where the camera
  * model projects them, edges sit where the geometry puts them, and the noise, exposure and
  * PNG plumbing behave. */

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-steps.c — minimal incremental motion (paper §5.3): the formulas on hand-made series, the
  * staircase positions, the plateau finder, the tool's errors, and rendered staircases of 0.5 µm in
  * x and 15 µm in z measured by the real pipeline (tagpose-render, then apriltagdetect ! pnp !
@@ -45,7 +46,7 @@ test_axes (void **state)
 
   tp_pose_from_xyz_euler_deg (1.0, -2.0, 73.0, 10.0, -20.0, 30.0, &pose);
   for (int a = 0; a < 6; a++)
-    assert_float_equal (tp_steps_axis_value (&pose, (TpStepsAxis) a), expected[a], 1e-9);
+    assert_double_near (tp_steps_axis_value (&pose, (TpStepsAxis) a), expected[a], 1e-9);
 }
 
 /* One step forward and back (n = 1: 3 positions, 2 steps), S = 1:
@@ -69,22 +70,22 @@ test_evaluate_by_hand (void **state)
   g_assert_no_error (error);
   assert_int_equal (r->n_positions, 3);
   assert_int_equal (r->n_steps, 2);
-  assert_float_equal (r->mean[0], 1.0, EPS);
-  assert_float_equal (r->mean[1], 2.2, EPS);
-  assert_float_equal (r->mean[2], 1.2, EPS);
-  assert_float_equal (r->noise[0], sqrt (0.02), EPS);
-  assert_float_equal (r->noise[1], 0.2, EPS);
-  assert_float_equal (r->noise[2], sqrt (0.02), EPS);
+  assert_double_near (r->mean[0], 1.0, EPS);
+  assert_double_near (r->mean[1], 2.2, EPS);
+  assert_double_near (r->mean[2], 1.2, EPS);
+  assert_double_near (r->noise[0], sqrt (0.02), EPS);
+  assert_double_near (r->noise[1], 0.2, EPS);
+  assert_double_near (r->noise[2], sqrt (0.02), EPS);
   assert_int_equal (r->count[1], 3);
-  assert_float_equal (r->step_size[0], 1.2, EPS);
-  assert_float_equal (r->step_size[1], -1.0, EPS);
-  assert_float_equal (r->s_mean, 1.1, EPS);
-  assert_float_equal (r->delta, 0.1, EPS);
-  assert_float_equal (r->s_std, sqrt (0.02), EPS);
-  assert_float_equal (r->n_max, 0.2, EPS);
+  assert_double_near (r->step_size[0], 1.2, EPS);
+  assert_double_near (r->step_size[1], -1.0, EPS);
+  assert_double_near (r->s_mean, 1.1, EPS);
+  assert_double_near (r->delta, 0.1, EPS);
+  assert_double_near (r->s_std, sqrt (0.02), EPS);
+  assert_double_near (r->n_max, 0.2, EPS);
   assert_int_equal (r->n_max_position, 1);
-  assert_float_equal (r->direction, 1.0, 0.0);
-  assert_float_equal (r->offset, 3.4 / 3.0, EPS);
+  assert_double_near (r->direction, 1.0, 0.0);
+  assert_double_near (r->offset, 3.4 / 3.0, EPS);
   /* no moving average given: no MAVG figures */
   assert_true (isnan (r->mavg_noise[0]) && isnan (r->mavg_n_max));
   tp_steps_result_free (r);
@@ -104,13 +105,13 @@ test_evaluate_sample_deviation_of_2n_steps (void **state)
 
   g_assert_no_error (error);
   assert_int_equal (r->n_steps, 4);
-  assert_float_equal (r->s_mean, 2.0, EPS);
-  assert_float_equal (r->delta, 0.0, EPS);
-  assert_float_equal (r->s_std, sqrt (2.0 / 3.0), EPS);
-  assert_float_equal (r->n_max, sqrt (0.18), EPS);
+  assert_double_near (r->s_mean, 2.0, EPS);
+  assert_double_near (r->delta, 0.0, EPS);
+  assert_double_near (r->s_std, sqrt (2.0 / 3.0), EPS);
+  assert_double_near (r->n_max, sqrt (0.18), EPS);
   assert_int_equal (r->n_max_position, 2);
-  assert_float_equal (r->offset, -1.2, EPS);
-  assert_float_equal (r->direction, 1.0, 0.0);
+  assert_double_near (r->offset, -1.2, EPS);
+  assert_double_near (r->direction, 1.0, 0.0);
   tp_steps_result_free (r);
 }
 
@@ -124,10 +125,10 @@ test_evaluate_direction (void **state)
   TpStepsResult *r = tp_steps_evaluate (x, NULL, 6, 1, p, 3, 1.0, NULL);
 
   assert_non_null (r);
-  assert_float_equal (r->direction, -1.0, 0.0);
-  assert_float_equal (r->offset, 5.0, EPS);
-  assert_float_equal (r->delta, 0.0, EPS);
-  assert_float_equal (r->n_max, 0.0, 0.0);
+  assert_double_near (r->direction, -1.0, 0.0);
+  assert_double_near (r->offset, 5.0, EPS);
+  assert_double_near (r->delta, 0.0, EPS);
+  assert_double_near (r->n_max, 0.0, 0.0);
   tp_steps_result_free (r);
 }
 
@@ -146,11 +147,11 @@ test_evaluate_moving_average (void **state)
   TpStepsResult *r = tp_steps_evaluate (x, m, 12, 2, p, 3, 12.0, NULL);
 
   assert_non_null (r);
-  assert_float_equal (r->noise[1], sqrt (8.0 / 3.0), EPS);
-  assert_float_equal (r->mavg_noise[0], 0.0, EPS);
-  assert_float_equal (r->mavg_noise[1], sqrt (4.0 / 3.0), EPS);
-  assert_float_equal (r->mavg_noise[2], 0.0, EPS);
-  assert_float_equal (r->mavg_n_max, sqrt (4.0 / 3.0), EPS);
+  assert_double_near (r->noise[1], sqrt (8.0 / 3.0), EPS);
+  assert_double_near (r->mavg_noise[0], 0.0, EPS);
+  assert_double_near (r->mavg_noise[1], sqrt (4.0 / 3.0), EPS);
+  assert_double_near (r->mavg_noise[2], 0.0, EPS);
+  assert_double_near (r->mavg_n_max, sqrt (4.0 / 3.0), EPS);
   assert_int_equal (r->window, 2);
   tp_steps_result_free (r);
 
@@ -199,9 +200,9 @@ test_judge (void **state)
   TpStepsVerdict v;
 
   tp_steps_limits_init (&l);
-  assert_float_equal (l.delta, 0.20, 0.0);
-  assert_float_equal (l.s_std, 0.25, 0.0);
-  assert_float_equal (l.n_max, 0.25, 0.0);
+  assert_double_near (l.delta, 0.20, 0.0);
+  assert_double_near (l.s_std, 0.25, 0.0);
+  assert_double_near (l.n_max, 0.25, 0.0);
   assert_true (tp_steps_judge (r, &l, &v));
   assert_true (v.delta_ok && v.s_std_ok && v.n_max_ok && v.passed);
 
@@ -249,8 +250,8 @@ test_series (void **state)
   assert_int_equal (s->n_rows, 5);
   assert_int_equal (s->window, 2);
   for (int k = 0; k < 4; k++) {
-    assert_float_equal (s->value[k], values[k], EPS);
-    assert_float_equal (s->mavg[k], mavg[k], EPS);
+    assert_double_near (s->value[k], values[k], EPS);
+    assert_double_near (s->mavg[k], mavg[k], EPS);
     assert_int_equal (s->row[k], row_index[k]);
   }
   tp_steps_series_free (s);
@@ -263,8 +264,8 @@ test_series (void **state)
   }
   s = tp_steps_series_new (rows, TP_STEPS_AXIS_RZ, 2);
   for (int k = 0; k < 3; k++) {
-    assert_float_equal (s->value[k], rz_unwrapped[k], 1e-9);
-    assert_float_equal (s->mavg[k], rz_mavg[k], 1e-9);
+    assert_double_near (s->value[k], rz_unwrapped[k], 1e-9);
+    assert_double_near (s->mavg[k], rz_mavg[k], 1e-9);
   }
   tp_steps_series_free (s);
   g_array_unref (rows);
@@ -331,9 +332,9 @@ test_noise_estimate (void **state)
   const double a[7] = { 0, 1, 0, 1, 0, 1, 0 };
   const double b[10] = { 0, 1, 0, 1, 0, 1, 0, 100, 101, 100 };
 
-  assert_float_equal (tp_steps_noise_estimate (a, 7), 1.4826 / G_SQRT2, EPS);
-  assert_float_equal (tp_steps_noise_estimate (b, 10), 2 * 1.4826 / G_SQRT2, EPS);
-  assert_float_equal (tp_steps_noise_estimate (a, 2), 0.0, 0.0);
+  assert_double_near (tp_steps_noise_estimate (a, 7), 1.4826 / G_SQRT2, EPS);
+  assert_double_near (tp_steps_noise_estimate (b, 10), 2 * 1.4826 / G_SQRT2, EPS);
+  assert_double_near (tp_steps_noise_estimate (a, 2), 0.0, 0.0);
 }
 
 /* A staircase of @n_levels positions of @len samples each, level · @step + N(0, @sigma²)
@@ -782,9 +783,9 @@ static void
 assert_truth_exact (const Run *run, TpStepsAxis axis, double step)
 {
   TpStepsResult *r = evaluate_csv (run->truth, axis, step, NULL);
-  assert_float_equal (r->delta, 0.0, 1e-6);
-  assert_float_equal (r->s_std, 0.0, 1e-6 * step);
-  assert_float_equal (r->n_max, 0.0, 1e-12 * step);
+  assert_double_near (r->delta, 0.0, 1e-6);
+  assert_double_near (r->s_std, 0.0, 1e-6 * step);
+  assert_double_near (r->n_max, 0.0, 1e-12 * step);
   tp_steps_result_free (r);
 }
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* test-trajectory.c — staircases, sines, random poses and pose lists (tp-trajectory.h). */
 #include <stdarg.h>
 #include <stddef.h>

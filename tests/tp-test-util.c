@@ -1,9 +1,29 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-test-util.c — small helpers shared by the cmocka tests. */
 #include "tp-test-util.h"
+
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
 
 #include <glib/gstdio.h>
 #include <math.h>
 #include <stdio.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+void
+tp_test_assert_double_near (double a, double b, double tol, const char *a_expr,
+    const char *b_expr, const char *file, int line)
+{
+  if (a == b || fabs (a - b) <= tol)
+    return;
+  print_error ("ERROR: %s = %.17g, %s = %.17g: |difference| %.17g, tolerance %.17g\n",
+      a_expr, a, b_expr, b, fabs (a - b), tol);
+  _fail (file, line);
+}
 
 char *
 tp_test_data_path (const char *name)
@@ -87,4 +107,32 @@ tp_test_corner_stats_print (const char *what, const CornerStats *s)
       "%+.4f px\n", what, s->n, s->max, tp_test_corner_stats_rms (s),
       tp_test_corner_stats_mean (s, 0), tp_test_corner_stats_mean (s, 1),
       tp_test_corner_stats_radial (s));
+}
+
+/* In the child before exec: a pending alarm survives exec and kills a hung tool. */
+static void
+hang_guard (gpointer data)
+{
+  alarm (TP_TEST_HANG_GUARD_S);
+}
+
+int
+tp_test_run_tool (const char *name, const char *const *args, char **out, char **err)
+{
+  const char *dir = g_getenv ("TAGPOSE_TOOLS_DIR");
+  GPtrArray *argv = g_ptr_array_new_with_free_func (g_free);
+  GError *error = NULL;
+  int wait_status = -1;
+
+  g_ptr_array_add (argv, g_build_filename (dir ? dir : "tools", name, NULL));
+  for (const char *const *a = args; *a != NULL; a++)
+    g_ptr_array_add (argv, g_strdup (*a));
+  g_ptr_array_add (argv, NULL);
+  if (!g_spawn_sync (NULL, (char **) argv->pdata, NULL, G_SPAWN_DEFAULT, hang_guard, NULL,
+          out, err, &wait_status, &error))
+    fail_msg ("cannot run %s: %s", (char *) argv->pdata[0], error->message);
+  g_ptr_array_unref (argv);
+  if (!WIFEXITED (wait_status))
+    fail_msg ("%s did not exit (wait status 0x%x); stderr: %s", name, wait_status, *err);
+  return WEXITSTATUS (wait_status);
 }

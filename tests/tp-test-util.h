@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-test-util.h — small helpers shared by the cmocka tests. */
 #pragma once
 
@@ -7,6 +8,16 @@
  * stops a hung test, far above any real delay on a loaded machine or under the sanitizers.
  * Seconds. No test passes or fails by how fast the machine is. */
 #define TP_TEST_HANG_GUARD_S 600
+
+/* Fails the running cmocka test unless |@a - @b| <= @tol, comparing as doubles (cmocka 1.1's
+ * assert_float_equal casts to float and also passes within FLT_EPSILON relative). A NaN on
+ * either side fails; equal infinities pass. The failure names both expressions and values
+ * (%.17g), the difference, the tolerance, and the caller's file and line. */
+#define assert_double_near(a, b, tol) \
+  tp_test_assert_double_near ((a), (b), (tol), #a, #b, __FILE__, __LINE__)
+
+void tp_test_assert_double_near (double a, double b, double tol, const char *a_expr,
+    const char *b_expr, const char *file, int line);
 
 /* Absolute path of a file in data/ (TAGPOSE_DATA_DIR). g_free() the result. */
 char *tp_test_data_path (const char *name);
@@ -40,3 +51,8 @@ double tp_test_corner_stats_radial (const CornerStats *s);
 
 /* Prints "@what: N corners, max, RMS, mean, mean radial" with cmocka's print_message. */
 void tp_test_corner_stats_print (const char *what, const CornerStats *s);
+
+/* Runs the tool @name of the build (TAGPOSE_TOOLS_DIR) with @args (NULL-terminated), under
+ * TP_TEST_HANG_GUARD_S; returns its exit status and its standard output and error in *@out
+ * and *@err (g_free them). Fails the test when the tool cannot run or does not exit normally. */
+int tp_test_run_tool (const char *name, const char *const *args, char **out, char **err);

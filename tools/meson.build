@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # Command-line programs over libtagpose.
 # name : libraries beyond the core (a disabled feature's library disables the tool)
 tool_deps = {

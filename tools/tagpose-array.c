@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-array — makes a tag array: its LUT and a printable drawing at exact scale.
  *
  *   tagpose-array --rows N --cols N --size S --gap G [OPTIONS] [--lut FILE] [-o FILE.svg|pdf|png]

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-bench — frames per second of the whole pipeline and of bare libapriltag.
  *
  * Renders frames of the array at random poses through the camera (default: the paper's 5 MP

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-calibrate — camera and array calibration on images of the tag array (paper §5.2).
  *
  *   tagpose-calibrate [OPTIONS] IMAGE.png...

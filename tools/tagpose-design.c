@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-design — sizes camera, lens and tag array for a mechanism (Schempp & Schulz 2022,
  * §4.1–4.3, eqs. 3–10) and checks, by sweeping the travel through the camera model, that
  * whole tags stay in view.

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-fakecam — a GigE Vision camera on loopback that films a tag array moving along a
  * trajectory.
  *
@@ -30,9 +31,9 @@
 
 #include "tagpose-tool.h"
 
-/* The home pose of tagpose-render: the array centred where the h811 camera's 2448 px span
- * 13.03 mm of it. */
-#define HOME_Z_MM (13742.116 * 13.03 / 2448.0)
+/* The home pose: the array centred on the optical axis of the paper's camera at its home
+ * distance (tp-h811.h), unrotated. */
+#define HOME_Z_MM TP_H811_HOME_DISTANCE_MM
 
 /* Registers of ArvFakeCamera and the GigE Vision bootstrap that this camera sets up; their
  * features are in data/tagpose-fakecam.xml. */
@@ -74,7 +75,8 @@ static GOptionEntry entries[] = {
     "Serial number; the camera is then called tagpose-fakecam-SERIAL (default TP01)", "SERIAL" },
   { "pose", 'p', 0, G_OPTION_ARG_STRING, &opt_pose,
     "Pose of the array in the camera, mm and degrees (R = Rz*Ry*Rx); the base of --staircase "
-    "and --sine (default 0,0,73.145,0,0,0)", "X,Y,Z,RX,RY,RZ" },
+    "and --sine (default 0,0," G_STRINGIFY (TP_H811_HOME_DISTANCE_MM) ",0,0,0)",
+    "X,Y,Z,RX,RY,RZ" },
   { "poses", 0, 0, G_OPTION_ARG_FILENAME, &opt_poses,
     "Show the poses of a posesink CSV file (LUT units), one frame each, in a loop", "FILE" },
   { "staircase", 0, 0, G_OPTION_ARG_STRING, &opt_staircase,

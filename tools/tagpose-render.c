@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-render — renders synthetic camera frames of a tag array with known poses.
  *
  *   tagpose-render [OPTIONS] --out-dir DIR
@@ -22,9 +23,9 @@
 
 #include "tagpose-tool.h"
 
-/* The home pose: the array centred 13742.116 · 13.03 / 2448 mm in front of the h811 camera,
- * where its 2448 px span 13.03 mm of the array. */
-#define HOME_Z_MM (13742.116 * 13.03 / 2448.0)
+/* The home pose: the array centred on the optical axis of the paper's camera at its home
+ * distance (tp-h811.h), unrotated. */
+#define HOME_Z_MM TP_H811_HOME_DISTANCE_MM
 
 static char *opt_lut = NULL, *opt_camera = NULL, *opt_out_dir = NULL;
 static char *opt_pose = NULL, *opt_poses = NULL, *opt_staircase = NULL, *opt_sine = NULL;
@@ -48,7 +49,8 @@ static GOptionEntry entries[] = {
     "Output directory for frame-NNNNN.png and truth.csv (required)", "DIR" },
   { "pose", 'p', 0, G_OPTION_ARG_STRING, &opt_pose,
     "Pose of the array in the camera, mm and degrees (R = Rz*Ry*Rx); the base of "
-    "--staircase, --sine and --random (default 0,0,73.145,0,0,0)", "X,Y,Z,RX,RY,RZ" },
+    "--staircase, --sine and --random (default 0,0," G_STRINGIFY (TP_H811_HOME_DISTANCE_MM)
+    ",0,0,0)", "X,Y,Z,RX,RY,RZ" },
   { "poses", 0, 0, G_OPTION_ARG_FILENAME, &opt_poses,
     "Render the poses of a posesink CSV file (LUT units), one frame each", "FILE" },
   { "staircase", 0, 0, G_OPTION_ARG_STRING, &opt_staircase,

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-score — compares measured poses with ground truth, both in posesink's CSV format.
  *
  *   tagpose-score [OPTIONS] MEASURED.csv TRUTH.csv

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-steps — scores a minimal-incremental-motion staircase (paper §5.3, eqs. 19–23).
  *
  *   tagpose-steps [OPTIONS] --axis AXIS --step S (--steps N --images M | --find-plateaus) POSES.csv

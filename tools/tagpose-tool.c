@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-tool.c — small helpers the command-line tools share. */
 #include "tagpose-tool.h"
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-tool.h — small helpers the command-line tools share. */
 #pragma once
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-camera-cv.cpp — camera calibration files through cv::FileStorage (YAML, XML, JSON).
  *
  * Files are read and written by GLib and parsed in memory, so I/O errors carry strerror and

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-camera.c — pinhole camera with OpenCV's distortion model (projection and its inverse).
  *
  * The model is cv::projectPoints': normalised point (x, y) = (X/Z, Y/Z), then

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-detect.c — AprilTag detection over libapriltag. */
 #include <tagpose/tp-detect.h>
 #include <tagpose/tp-error.h>

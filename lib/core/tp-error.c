@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-error.c — the GError domain of libtagpose. */
 #include <tagpose/tp-error.h>
 

@@ -1,5 +1,7 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-fusion.c — fusing per-tag array poses into one platform pose (paper §4.8). */
 #include <tagpose/tp-fusion.h>
+#include "tp-maths.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -53,21 +55,6 @@ tp_rot_mean (const double *Rs, const double *w, int n, double R_out[9])
   memcpy (R_out, M, sizeof M);
 }
 
-static int
-compare_doubles (const void *a, const void *b)
-{
-  double x = *(const double *) a, y = *(const double *) b;
-  return (x > y) - (x < y);
-}
-
-/* Median of @v (length @n >= 1); reorders @v. */
-static double
-median_in_place (double *v, int n)
-{
-  qsort (v, n, sizeof v[0], compare_doubles);
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 /* Index of the rotation with the smallest median angle to all (itself included): with a
  * majority of consistent poses this is one of them, however wild the others are. */
 static int
@@ -81,7 +68,7 @@ rotation_medoid (const TpTagPose *poses, int n)
     double m;
     for (int j = 0; j < n; j++)
       angles[j] = tp_rot_angle_between (poses[i].array_in_camera.R, poses[j].array_in_camera.R);
-    m = median_in_place (angles, n);
+    m = tp_maths_median (angles, n);
     if (m < best) {
       best = m;
       best_i = i;
@@ -161,10 +148,10 @@ mad_reject (const TpFusionParams *params, const TpTagPose *poses, int n, gboolea
     double med, mad, limit;
     for (int i = 0; i < n; i++)
       work[i] = comp[6 * i + k];
-    med = median_in_place (work, n);
+    med = tp_maths_median (work, n);
     for (int i = 0; i < n; i++)
       work[i] = fabs (comp[6 * i + k] - med);
-    mad = median_in_place (work, n);
+    mad = tp_maths_median (work, n);
     /* The floor keeps noise-free (e.g. synthetic) data from rejecting on rounding errors. */
     limit = params->mad_threshold * fmax (MAD_TO_SIGMA * mad_small_sample_factor (n) * mad,
         k < 3 ? params->mad_floor_mm : params->mad_floor_rad);

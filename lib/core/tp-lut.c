@@ -1,7 +1,9 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-lut.c — the tag look-up table: building, loading, saving (format: docs/LUT-FORMAT.md). */
 #include <tagpose/tp-lut.h>
 #include <tagpose/tp-error.h>
 #include "tp-family.h"
+#include "tp-maths.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -177,101 +179,13 @@ tp_lut_add_tag (TpLut *lut, int id, double size, const TpPose *tag_in_array,
   return TRUE;
 }
 
-/* The eigenvector of the largest eigenvalue of the symmetric 4×4 @A (cyclic Jacobi). */
-static void
-symmetric4_max_eigenvector (const double A_in[4][4], double v[4])
-{
-  double A[4][4], V[4][4] = { { 1, 0, 0, 0 }, { 0, 1, 0, 0 }, { 0, 0, 1, 0 }, { 0, 0, 0, 1 } };
-  int best = 0;
-
-  memcpy (A, A_in, sizeof (A));
-  for (int sweep = 0; sweep < 50; sweep++) {
-    double off = 0.0, diag = 0.0;
-    for (int p = 0; p < 4; p++) {
-      diag += A[p][p] * A[p][p];
-      for (int q = p + 1; q < 4; q++)
-        off += A[p][q] * A[p][q];
-    }
-    if (off <= 1e-30 * diag)
-      break;
-
-    for (int p = 0; p < 4; p++)
-      for (int q = p + 1; q < 4; q++) {
-        double theta, t, c, s;
-        if (A[p][q] == 0.0)
-          continue;
-        /* Rotation in the (p, q) plane that zeroes A[p][q]: A <- Jᵀ A J, V <- V J. */
-        theta = (A[q][q] - A[p][p]) / (2.0 * A[p][q]);
-        t = (theta >= 0 ? 1.0 : -1.0) / (fabs (theta) + sqrt (theta * theta + 1.0));
-        c = 1.0 / sqrt (t * t + 1.0);
-        s = t * c;
-        for (int k = 0; k < 4; k++) {
-          double akp = A[k][p], akq = A[k][q];
-          A[k][p] = c * akp - s * akq;
-          A[k][q] = s * akp + c * akq;
-        }
-        for (int k = 0; k < 4; k++) {
-          double apk = A[p][k], aqk = A[q][k];
-          A[p][k] = c * apk - s * aqk;
-          A[q][k] = s * apk + c * aqk;
-        }
-        for (int k = 0; k < 4; k++) {
-          double vkp = V[k][p], vkq = V[k][q];
-          V[k][p] = c * vkp - s * vkq;
-          V[k][q] = s * vkp + c * vkq;
-        }
-      }
-  }
-
-  for (int i = 1; i < 4; i++)
-    if (A[i][i] > A[best][best])
-      best = i;
-  for (int k = 0; k < 4; k++)
-    v[k] = V[k][best];
-}
-
-/* Least-squares rigid fit (no scale) of @model onto @measured, 4 points each:
- * measured ≈ R·model + t. Horn's closed form: the rotation is the quaternion of the largest
- * eigenvalue of a 4×4 matrix built from the cross-covariance, so it is always proper. */
-static void
-fit_rigid (const double model[4][3], const double measured[4][3], TpPose *out)
-{
-  double cm[3] = { 0 }, cq[3] = { 0 }, S[3][3] = { { 0 } }, q[4], Rc[3];
-
-  for (int i = 0; i < 4; i++)
-    for (int a = 0; a < 3; a++) {
-      cm[a] += model[i][a] / 4;
-      cq[a] += measured[i][a] / 4;
-    }
-  for (int i = 0; i < 4; i++)
-    for (int a = 0; a < 3; a++)
-      for (int b = 0; b < 3; b++)
-        S[a][b] += (model[i][a] - cm[a]) * (measured[i][b] - cq[b]);
-
-  {
-    double Sxx = S[0][0], Sxy = S[0][1], Sxz = S[0][2];
-    double Syx = S[1][0], Syy = S[1][1], Syz = S[1][2];
-    double Szx = S[2][0], Szy = S[2][1], Szz = S[2][2];
-    double N[4][4] = {
-      { Sxx + Syy + Szz, Syz - Szy, Szx - Sxz, Sxy - Syx },
-      { Syz - Szy, Sxx - Syy - Szz, Sxy + Syx, Szx + Sxz },
-      { Szx - Sxz, Sxy + Syx, -Sxx + Syy - Szz, Syz + Szy },
-      { Sxy - Syx, Szx + Sxz, Syz + Szy, -Sxx - Syy + Szz },
-    };
-    symmetric4_max_eigenvector (N, q);
-  }
-
-  tp_rot_from_quat (q, out->R);
-  tp_rot_apply (out->R, cm, Rc);
-  sub3 (cq, Rc, out->t);
-}
-
 /* Checks that @c is a planar convex quadrilateral with non-zero edges and returns its mean
  * edge length in @size. */
 static gboolean
 check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
 {
   double normal[3] = { 0 }, centroid[3] = { 0 }, len, mean_edge = 0.0;
+  int concave_corner;
 
   for (int i = 0; i < 4; i++)
     if (!isfinite (c[i][0]) || !isfinite (c[i][1]) || !isfinite (c[i][2])) {
@@ -301,8 +215,30 @@ check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
   for (int a = 0; a < 3; a++)
     normal[a] /= len;
 
+  /* Convexity in the plane: the corners in axes u, v with u × v = normal, where they wind
+   * positively (Newell's normal follows the winding). */
+  {
+    double e0[3], u[3], v[3], d, inplane[4][2];
+    sub3 (c[1], c[0], e0);
+    d = dot3 (e0, normal);
+    for (int a = 0; a < 3; a++)
+      u[a] = e0[a] - d * normal[a];
+    d = sqrt (dot3 (u, u));
+    for (int a = 0; a < 3; a++)
+      u[a] /= d;
+    cross3 (normal, u, v);
+    for (int i = 0; i < 4; i++) {
+      double off[3];
+      sub3 (c[i], centroid, off);
+      inplane[i][0] = dot3 (off, u);
+      inplane[i][1] = dot3 (off, v);
+    }
+    if (tp_maths_quad_is_convex ((const double (*)[2]) inplane, &concave_corner))
+      concave_corner = -1;
+  }
+
   for (int i = 0; i < 4; i++) {
-    double off[3], e0[3], e1[3], turn[3];
+    double off[3];
     sub3 (c[i], centroid, off);
     if (fabs (dot3 (off, normal)) > CORNERS_MAX_PLANE_DISTANCE * mean_edge) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
@@ -310,13 +246,10 @@ check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
           fabs (dot3 (off, normal)));
       return FALSE;
     }
-    sub3 (c[(i + 1) % 4], c[i], e0);
-    sub3 (c[(i + 2) % 4], c[(i + 1) % 4], e1);
-    cross3 (e0, e1, turn);
-    if (!(dot3 (turn, normal) > 0.0)) {
+    if (concave_corner == (i + 1) % 4) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
           "tag %d: corners do not form a convex quadrilateral (at corner %d)", id,
-          (i + 1) % 4);
+          concave_corner);
       return FALSE;
     }
   }
@@ -338,7 +271,9 @@ tp_lut_add_tag_corners (TpLut *lut, int id, const double corners[4][3],
 
   for (int i = 0; i < 4; i++)
     tp_tag_corner_local (tag.size, i, model[i]);
-  fit_rigid (model, corners, &tag.tag_in_array);
+  /* Least-squares rigid fit (no scale) of the model square onto the corners (Horn's closed
+   * form: always a proper rotation). */
+  tp_maths_rigid_fit (model[0], corners[0], 4, tag.tag_in_array.R, tag.tag_in_array.t);
 
   /* A shape far from a square leaves a large residual. (A reversed corner order is the tag
    * turned over, a valid pose.) */

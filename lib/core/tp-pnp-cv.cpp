@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-pnp-cv.cpp — the OpenCV solvePnP bridge behind a C API. */
 #include "tp-pnp-cv.h"
 #include <tagpose/tp-error.h>
@@ -8,17 +9,23 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+static_assert ((int) TP_CV_SOLVEPNP_ITERATIVE == (int) cv::SOLVEPNP_ITERATIVE, "OpenCV's SOLVEPNP_ITERATIVE");
+static_assert ((int) TP_CV_SOLVEPNP_EPNP == (int) cv::SOLVEPNP_EPNP, "OpenCV's SOLVEPNP_EPNP");
+static_assert ((int) TP_CV_SOLVEPNP_IPPE == (int) cv::SOLVEPNP_IPPE, "OpenCV's SOLVEPNP_IPPE");
+static_assert ((int) TP_CV_SOLVEPNP_IPPE_SQUARE == (int) cv::SOLVEPNP_IPPE_SQUARE,
+    "OpenCV's SOLVEPNP_IPPE_SQUARE");
+static_assert ((int) TP_CV_SOLVEPNP_SQPNP == (int) cv::SOLVEPNP_SQPNP, "OpenCV's SOLVEPNP_SQPNP");
+
+/* The OpenCV method of @solver from the solver table. */
 static bool
 cv_flag (TpSolver solver, int *flag)
 {
-  switch (solver) {
-    case TP_SOLVER_SQPNP: *flag = cv::SOLVEPNP_SQPNP; return true;
-    case TP_SOLVER_EPNP: *flag = cv::SOLVEPNP_EPNP; return true;
-    case TP_SOLVER_IPPE: *flag = cv::SOLVEPNP_IPPE; return true;
-    case TP_SOLVER_IPPE_SQUARE: *flag = cv::SOLVEPNP_IPPE_SQUARE; return true;
-    case TP_SOLVER_ITERATIVE: *flag = cv::SOLVEPNP_ITERATIVE; return true;
-    default: return false;
-  }
+  const TpSolverInfo *info = tp_solver_info (solver);
+
+  if (info == NULL || info->opencv_flag < 0)
+    return false;
+  *flag = info->opencv_flag;
+  return true;
 }
 
 gboolean

@@ -1,7 +1,9 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-pnp.c — PnP per tag and over the whole array; libapriltag's solver and our own
  * N-point orthogonal iteration. The OpenCV solvers live in tp-pnp-cv.cpp. */
 #include <tagpose/tp-pnp.h>
 #include "tp-pnp-cv.h"
+#include "tp-maths.h"
 #include <tagpose/tp-error.h>
 
 #include <math.h>
@@ -22,16 +24,96 @@
  * extent are seeded by a homography; thicker sets by the per-tag median pose. */
 #define TP_PLANAR_FLATNESS 1e-2
 
-static const char *const tp_solver_names[TP_SOLVER_COUNT] = {
-  "apriltag", "sqpnp", "epnp", "ippe", "ippe-square", "iterative",
+/* ---- the solver table ---------------------------------------------------------------------
+ *
+ * One row per TpSolver: what tp_solver_info() reports, and how each mode runs it. A row with
+ * no function of its own runs OpenCV's method info.opencv_flag through the bridge
+ * (tp_pnp_cv_solve). Joint mode runs the row info.joint_solver names. Adding a solver: a
+ * TpSolver value before TP_SOLVER_COUNT, one row here and, for an own implementation, its
+ * function (docs/SOLVERS.md). The element's `solver` enum is built from this table. */
+
+typedef struct JointTag JointTag;
+
+/* Per tag: tag_in_camera from the undistorted corners @uv (ideal pinhole px) of @tag. */
+typedef gboolean (*SolveTagFunc) (const TpCamera *cam, const TpLutTag *tag,
+    const double uv[4][2], TpPose *tag_in_camera, double *ambiguity, GError **error);
+/* Joint: array_in_camera from @n corners @obj (array frame) seen at @uv (undistorted px) of
+ * the active @tags. */
+typedef gboolean (*SolveJointFunc) (const TpCamera *cam, const JointTag *tags, int n_tags,
+    const double *obj, const double *uv, int n, TpPose *pose, GError **error);
+
+typedef struct {
+  TpSolverInfo info;
+  SolveTagFunc solve_tag;       /* own per-tag solve; NULL: OpenCV's info.opencv_flag */
+  SolveJointFunc solve_joint;   /* own joint solve; NULL: OpenCV's info.opencv_flag */
+} SolverRow;
+
+static gboolean solve_tag_libapriltag (const TpCamera *cam, const TpLutTag *tag,
+    const double uv[4][2], TpPose *tag_in_camera, double *ambiguity, GError **error);
+static gboolean solve_joint_oi (const TpCamera *cam, const JointTag *tags, int n_tags,
+    const double *obj, const double *uv, int n, TpPose *pose, GError **error);
+
+static const SolverRow solver_table[TP_SOLVER_COUNT] = {
+  [TP_SOLVER_APRILTAG] = {
+    .info = { .solver = TP_SOLVER_APRILTAG, .name = "apriltag",
+      .description = "libapriltag homography + orthogonal iteration",
+      .opencv_flag = -1, .joint_solver = TP_SOLVER_APRILTAG, .per_tag = TRUE, .joint = TRUE,
+      .min_points = 4 },
+    .solve_tag = solve_tag_libapriltag,    /* libapriltag's estimate_tag_pose */
+    .solve_joint = solve_joint_oi,         /* our N-point orthogonal iteration + Newton */
+  },
+  [TP_SOLVER_SQPNP] = {
+    .info = { .solver = TP_SOLVER_SQPNP, .name = "sqpnp", .description = "OpenCV SQPnP",
+      .opencv_flag = TP_CV_SOLVEPNP_SQPNP, .joint_solver = TP_SOLVER_SQPNP, .per_tag = TRUE,
+      .joint = TRUE, .min_points = 3, .two_solutions = TRUE },
+  },
+  [TP_SOLVER_EPNP] = {
+    .info = { .solver = TP_SOLVER_EPNP, .name = "epnp",
+      .description = "OpenCV EPnP (fragile on one tag's 4 coplanar points)",
+      .opencv_flag = TP_CV_SOLVEPNP_EPNP, .joint_solver = TP_SOLVER_EPNP, .per_tag = TRUE,
+      .joint = TRUE, .min_points = 4 },
+  },
+  [TP_SOLVER_IPPE] = {
+    .info = { .solver = TP_SOLVER_IPPE, .name = "ippe",
+      .description = "OpenCV IPPE, best of both solutions",
+      .opencv_flag = TP_CV_SOLVEPNP_IPPE, .joint_solver = TP_SOLVER_IPPE, .per_tag = TRUE,
+      .joint = TRUE, .min_points = 4, .planar_only = TRUE, .two_solutions = TRUE },
+  },
+  [TP_SOLVER_IPPE_SQUARE] = {
+    /* IPPE-square needs one square; over the array it is IPPE on all points. */
+    .info = { .solver = TP_SOLVER_IPPE_SQUARE, .name = "ippe-square",
+      .description = "OpenCV IPPE for squares (IPPE in joint mode)",
+      .opencv_flag = TP_CV_SOLVEPNP_IPPE_SQUARE, .joint_solver = TP_SOLVER_IPPE,
+      .per_tag = TRUE, .joint = TRUE, .min_points = 4, .planar_only = TRUE,
+      .square_only = TRUE, .two_solutions = TRUE },
+  },
+  [TP_SOLVER_ITERATIVE] = {
+    .info = { .solver = TP_SOLVER_ITERATIVE, .name = "iterative",
+      .description = "OpenCV Levenberg-Marquardt",
+      .opencv_flag = TP_CV_SOLVEPNP_ITERATIVE, .joint_solver = TP_SOLVER_ITERATIVE,
+      .per_tag = TRUE, .joint = TRUE, .min_points = 4 },
+  },
 };
+
+int
+tp_solver_count (void)
+{
+  return TP_SOLVER_COUNT;
+}
+
+const TpSolverInfo *
+tp_solver_info (TpSolver s)
+{
+  if ((int) s < 0 || s >= TP_SOLVER_COUNT)
+    return NULL;
+  return &solver_table[s].info;
+}
 
 const char *
 tp_solver_name (TpSolver s)
 {
-  if ((int) s < 0 || s >= TP_SOLVER_COUNT)
-    return "(invalid)";
-  return tp_solver_names[s];
+  const TpSolverInfo *info = tp_solver_info (s);
+  return info != NULL ? info->name : "(invalid)";
 }
 
 gboolean
@@ -40,7 +122,7 @@ tp_solver_from_name (const char *name, TpSolver *out)
   if (name == NULL)
     return FALSE;
   for (int i = 0; i < TP_SOLVER_COUNT; i++)
-    if (strcmp (tp_solver_names[i], name) == 0) {
+    if (strcmp (solver_table[i].info.name, name) == 0) {
       *out = (TpSolver) i;
       return TRUE;
     }
@@ -119,97 +201,6 @@ solve_linear (double *A, double *b, int n)
   return TRUE;
 }
 
-/* Eigen-decomposition of the symmetric n×n matrix @A (n <= 9, destroyed) by cyclic Jacobi.
- * @evals ascending; column j of @evecs (row-major n×n) is the eigenvector of evals[j]. */
-static void
-sym_eigen (double *A, int n, double *evals, double *evecs)
-{
-  for (int i = 0; i < n * n; i++)
-    evecs[i] = (i / n == i % n) ? 1.0 : 0.0;
-
-  for (int sweep = 0; sweep < 100; sweep++) {
-    double off = 0.0, diag = 0.0;
-    for (int p = 0; p < n; p++) {
-      diag += A[p * n + p] * A[p * n + p];
-      for (int q = p + 1; q < n; q++)
-        off += A[p * n + q] * A[p * n + q];
-    }
-    if (off <= 1e-32 * diag || off == 0.0)
-      break;
-    for (int p = 0; p < n; p++)
-      for (int q = p + 1; q < n; q++) {
-        double apq = A[p * n + q];
-        if (apq == 0.0)
-          continue;
-        double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
-        double t = (theta >= 0 ? 1.0 : -1.0) / (fabs (theta) + sqrt (theta * theta + 1.0));
-        double c = 1.0 / sqrt (t * t + 1.0), s = t * c;
-        for (int k = 0; k < n; k++) {
-          double akp = A[k * n + p], akq = A[k * n + q];
-          A[k * n + p] = c * akp - s * akq;
-          A[k * n + q] = s * akp + c * akq;
-        }
-        for (int k = 0; k < n; k++) {
-          double apk = A[p * n + k], aqk = A[q * n + k];
-          A[p * n + k] = c * apk - s * aqk;
-          A[q * n + k] = s * apk + c * aqk;
-        }
-        for (int k = 0; k < n; k++) {
-          double vkp = evecs[k * n + p], vkq = evecs[k * n + q];
-          evecs[k * n + p] = c * vkp - s * vkq;
-          evecs[k * n + q] = s * vkp + c * vkq;
-        }
-      }
-  }
-
-  /* Sort ascending (selection sort; n is tiny). */
-  for (int i = 0; i < n; i++)
-    evals[i] = A[i * n + i];
-  for (int i = 0; i < n; i++) {
-    int m = i;
-    for (int j = i + 1; j < n; j++)
-      if (evals[j] < evals[m])
-        m = j;
-    if (m == i)
-      continue;
-    double tmp = evals[i];
-    evals[i] = evals[m];
-    evals[m] = tmp;
-    for (int k = 0; k < n; k++) {
-      tmp = evecs[k * n + i];
-      evecs[k * n + i] = evecs[k * n + m];
-      evecs[k * n + m] = tmp;
-    }
-  }
-}
-
-/* The rotation R maximising sum_i b_i·(R a_i) for centred point sets (Horn 1987, unit
- * quaternions): always a proper rotation, also for coplanar points. */
-static void
-absolute_orientation (const double *a, const double *b, int n, double R[9])
-{
-  double S[9] = { 0 }, N[16], evals[4], evecs[16], q[4];
-
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j < 3; j++)
-      for (int k = 0; k < 3; k++)
-        S[3 * j + k] += a[3 * i + j] * b[3 * i + k];
-
-  double sxx = S[0], sxy = S[1], sxz = S[2], syx = S[3], syy = S[4], syz = S[5];
-  double szx = S[6], szy = S[7], szz = S[8];
-  double Nm[16] = {
-    sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,
-    syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,
-    szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,
-    sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz,
-  };
-  memcpy (N, Nm, sizeof N);
-  sym_eigen (N, 4, evals, evecs);
-  for (int i = 0; i < 4; i++)
-    q[i] = evecs[4 * i + 3];
-  tp_rot_from_quat (q, R);
-}
-
 static void
 cross3 (const double a[3], const double b[3], double out[3])
 {
@@ -226,76 +217,12 @@ norm3 (const double a[3])
 
 /* ---- geometry helpers -------------------------------------------------------------------- */
 
-/* TRUE when the 4 corners are finite and form a strictly convex quadrilateral. */
-static gboolean
-quad_is_valid (const double c[4][2])
-{
-  int sign = 0;
-  for (int i = 0; i < 4; i++) {
-    if (!isfinite (c[i][0]) || !isfinite (c[i][1]))
-      return FALSE;
-  }
-  for (int i = 0; i < 4; i++) {
-    const double *p0 = c[i], *p1 = c[(i + 1) % 4], *p2 = c[(i + 2) % 4];
-    double z = (p1[0] - p0[0]) * (p2[1] - p1[1]) - (p1[1] - p0[1]) * (p2[0] - p1[0]);
-    int s = z > 0 ? 1 : (z < 0 ? -1 : 0);
-    if (s == 0 || (sign != 0 && s != sign))
-      return FALSE;
-    sign = s;
-  }
-  return TRUE;
-}
-
-/* Intersection of the diagonals: the image of the tag centre under any homography. */
-static void
-quad_center (const double c[4][2], double out[2])
-{
-  double d1[2] = { c[2][0] - c[0][0], c[2][1] - c[0][1] };
-  double d2[2] = { c[3][0] - c[1][0], c[3][1] - c[1][1] };
-  double den = d1[0] * d2[1] - d1[1] * d2[0];
-  double s = ((c[1][0] - c[0][0]) * d2[1] - (c[1][1] - c[0][1]) * d2[0]) / den;
-  out[0] = c[0][0] + s * d1[0];
-  out[1] = c[0][1] + s * d1[1];
-}
-
-/* Exact homography (row-major, H[8] = 1) from libapriltag's tag square — corner i at
- * (-1, 1), (1, 1), (1, -1), (-1, -1) — to the pixels @uv, as libapriltag's det->H. */
-static gboolean
-homography_from_square (const double uv[4][2], double H[9])
-{
-  static const double sq[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
-  double A[64] = { 0 }, b[8];
-
-  for (int i = 0; i < 4; i++) {
-    double X = sq[i][0], Y = sq[i][1], u = uv[i][0], v = uv[i][1];
-    double *r0 = A + 16 * i, *r1 = r0 + 8;
-    r0[0] = X; r0[1] = Y; r0[2] = 1; r0[6] = -u * X; r0[7] = -u * Y;
-    r1[3] = X; r1[4] = Y; r1[5] = 1; r1[6] = -v * X; r1[7] = -v * Y;
-    b[2 * i] = u;
-    b[2 * i + 1] = v;
-  }
-  if (!solve_linear (A, b, 8))
-    return FALSE;
-  memcpy (H, b, sizeof b);
-  H[8] = 1.0;
-  return TRUE;
-}
-
 /* Pixel -> normalised ray (x, y); skew is ignored, as in the camera model and OpenCV. */
 static void
 pixel_to_ray (const double K[9], const double uv[2], double ray[2])
 {
   ray[0] = (uv[0] - K[2]) / K[0];
   ray[1] = (uv[1] - K[5]) / K[4];
-}
-
-static gboolean
-pose_is_finite (const TpPose *p)
-{
-  for (int i = 0; i < 9; i++)
-    if (!isfinite (p->R[i]))
-      return FALSE;
-  return isfinite (p->t[0]) && isfinite (p->t[1]) && isfinite (p->t[2]);
 }
 
 /* ---- libapriltag per tag ----------------------------------------------------------------- */
@@ -313,12 +240,12 @@ solve_tag_apriltag (const double K[9], double size, const double uv[4][2], TpPos
   memset (&det, 0, sizeof det);
   /* Its pixel origin does not matter as long as cx, cy use the same one: OpenCV's here. */
   memcpy (det.p, uv, sizeof det.p);
-  if (!homography_from_square (det.p, H)) {
+  if (!tp_maths_quad_homography (det.p, H)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
         "solver apriltag: the corners do not define a homography");
     return FALSE;
   }
-  quad_center (det.p, det.c);
+  tp_maths_quad_center (det.p, det.c);
 
   matd_t *Hm = malloc (sizeof (matd_t) + 9 * sizeof (double));
   Hm->nrows = 3;
@@ -337,11 +264,20 @@ solve_tag_apriltag (const double K[9], double size, const double uv[4][2], TpPos
   free (pose.t);
   free (Hm);
 
-  if (!pose_is_finite (out)) {
+  if (!tp_maths_pose_is_finite (out)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "solver apriltag: no finite pose");
     return FALSE;
   }
   return TRUE;
+}
+
+/* The table's per-tag function of TP_SOLVER_APRILTAG. */
+static gboolean
+solve_tag_libapriltag (const TpCamera *cam, const TpLutTag *tag, const double uv[4][2],
+    TpPose *tag_in_camera, double *ambiguity, GError **error)
+{
+  *ambiguity = 0.0;
+  return solve_tag_apriltag (cam->K, tag->size, uv, tag_in_camera, error);
 }
 
 /* ---- N-point orthogonal iteration (Lu, Hager, Mjolsness 2000) ------------------------------ */
@@ -473,7 +409,7 @@ oi_step (const OiProblem *pb, double R[9], double *q)
   for (int i = 0; i < n; i++)
     for (int a = 0; a < 3; a++)
       q[3 * i + a] -= qmean[a];
-  absolute_orientation (pb->pc, q, n, Rn);
+  tp_maths_best_rotation (pb->pc, q, n, Rn);
   for (int j = 0; j < 9; j++)
     dR = MAX (dR, fabs (Rn[j] - R[j]));
   memcpy (R, Rn, sizeof Rn);
@@ -611,7 +547,7 @@ plane_fit (const double *obj, int n, double c[3], double B[9])
     for (int j = 0; j < 3; j++)
       for (int k = 0; k < 3; k++)
         C[3 * j + k] += (obj[3 * i + j] - c[j]) * (obj[3 * i + k] - c[k]);
-  sym_eigen (C, 3, evals, evecs);
+  tp_maths_sym_eigen (C, 3, evals, evecs);
   for (int j = 0; j < 3; j++) {
     B[j] = evecs[3 * j + 2];
     B[3 + j] = evecs[3 * j + 1];
@@ -658,7 +594,7 @@ seed_homography (const double *obj, const double *rays, int n, const double c[3]
         AtA[9 * j + k] += r0[j] * r0[k] + r1[j] * r1[k];
   }
   g_free (ab);
-  sym_eigen (AtA, 9, evals, evecs);
+  tp_maths_sym_eigen (AtA, 9, evals, evecs);
   if (!(evals[1] > 1e-12 * evals[8]))
     return FALSE;
 
@@ -699,7 +635,7 @@ seed_homography (const double *obj, const double *rays, int n, const double c[3]
   tp_rot_apply (out->R, c, Rc);
   for (int j = 0; j < 3; j++)
     out->t[j] = t[j] - Rc[j];
-  return pose_is_finite (out);
+  return tp_maths_pose_is_finite (out);
 }
 
 /* ---- per tag ----------------------------------------------------------------------------- */
@@ -720,7 +656,7 @@ undistort_quad (const TpCamera *cam, int id, const double corners[4][2], double 
     GError **error)
 {
   tp_camera_undistort_points (cam, corners[0], 4, uv[0]);
-  if (!quad_is_valid (uv)) {
+  if (!tp_maths_quad_is_convex ((const double (*)[2]) uv, NULL)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
         "tag %d: the corners are not a convex quadrilateral", id);
     return FALSE;
@@ -735,9 +671,11 @@ solve_tag_pose (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
 {
   double obj[4][3];
 
+  const SolverRow *row = &solver_table[solver];
+
   *ambiguity = 0.0;
-  if (solver == TP_SOLVER_APRILTAG)
-    return solve_tag_apriltag (cam->K, tag->size, uv, tag_in_camera, error);
+  if (row->solve_tag != NULL)
+    return row->solve_tag (cam, tag, uv, tag_in_camera, ambiguity, error);
   for (int i = 0; i < 4; i++)
     tp_tag_corner_local (tag->size, i, obj[i]);
   return tp_pnp_cv_solve (solver, cam->K, obj[0], uv[0], 4, tag_in_camera, ambiguity, error);
@@ -771,7 +709,7 @@ tp_pnp_solve_tag (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
     tp_tag_corner_local (tag->size, i, obj[i]);
   res.tag_id = tag->id;
   res.rms_px = tp_reprojection_rms (cam, &res.tag_in_camera, obj[0], corners[0], 4);
-  quad_center (corners, res.center_px);
+  tp_maths_quad_center (corners, res.center_px);   /* written even if they do not cross */
   res.weight = tag->weight;
   *out = res;
   return TRUE;
@@ -780,28 +718,13 @@ tp_pnp_solve_tag (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
 /* ---- joint ------------------------------------------------------------------------------- */
 
 /* A detection matched to its LUT tag during a joint solve. */
-typedef struct {
+struct JointTag {
   const TpDetection *det;   /* borrowed */
   const TpLutTag *tag;      /* borrowed */
   double uv[4][2];          /* undistorted corners, px */
   double rms;               /* corner RMS at the current pose, px (distorted image) */
   gboolean active;          /* still in the solve */
-} JointTag;
-
-static int
-compare_double (const void *a, const void *b)
-{
-  double x = *(const double *) a, y = *(const double *) b;
-  return (x > y) - (x < y);
-}
-
-/* Median of @n values (sorts @v). */
-static double
-median (double *v, int n)
-{
-  qsort (v, n, sizeof *v, compare_double);
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+};
 
 /* For object points far from a plane: the array pose of the tag whose per-tag (libapriltag)
  * array pose is nearest the component-wise median translation. */
@@ -824,7 +747,7 @@ seed_tag_median (const TpCamera *cam, const JointTag *tags, int n_tags, TpPose *
   for (int j = 0; j < 3 && n > 0; j++) {
     for (int i = 0; i < n; i++)
       coord[i] = poses[i].t[j];
-    med[j] = median (coord, n);
+    med[j] = tp_maths_median (coord, n);
   }
   for (int i = 0; i < n; i++) {
     double d[3] = { poses[i].t[0] - med[0], poses[i].t[1] - med[1], poses[i].t[2] - med[2] };
@@ -862,7 +785,7 @@ solve_joint_oi (const TpCamera *cam, const JointTag *tags, int n_tags, const dou
   } else {
     ok = seed_tag_median (cam, tags, n_tags, pose, error);
   }
-  if (ok && (!orthogonal_iteration (obj, rays, n, pose) || !pose_is_finite (pose))) {
+  if (ok && (!orthogonal_iteration (obj, rays, n, pose) || !tp_maths_pose_is_finite (pose))) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
         "solver apriltag: orthogonal iteration failed on %d points", n);
     ok = FALSE;
@@ -887,12 +810,12 @@ solve_active (TpSolver solver, const TpCamera *cam, const JointTag *tags, int n_
     memcpy (uv + 2 * n, tags[i].uv, sizeof tags[i].uv);
     n += 4;
   }
-  if (solver == TP_SOLVER_APRILTAG)
-    ok = solve_joint_oi (cam, tags, n_tags, obj, uv, n, pose, error);
+  /* The row joint mode runs (ippe-square: ippe). */
+  const SolverRow *row = &solver_table[solver_table[solver].info.joint_solver];
+  if (row->solve_joint != NULL)
+    ok = row->solve_joint (cam, tags, n_tags, obj, uv, n, pose, error);
   else
-    /* IPPE-square needs one square; over the array it is IPPE on all points. */
-    ok = tp_pnp_cv_solve (solver == TP_SOLVER_IPPE_SQUARE ? TP_SOLVER_IPPE : solver,
-        cam->K, obj, uv, n, pose, NULL, error);
+    ok = tp_pnp_cv_solve (row->info.solver, cam->K, obj, uv, n, pose, NULL, error);
   g_free (obj);
   g_free (uv);
   return ok;
@@ -911,7 +834,7 @@ update_rms (const TpCamera *cam, const TpPose *pose, JointTag *tags, int n_tags)
           tags[i].det->corners[0], 4);
       rms[n++] = tags[i].rms;
     }
-  med = median (rms, n);
+  med = tp_maths_median (rms, n);
   g_free (rms);
   return med;
 }

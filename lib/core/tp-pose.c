@@ -1,8 +1,31 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-pose.c — rigid transforms and rotation conversions (radians, row-major 3×3). */
 #include <tagpose/tp-pose.h>
+#include "tp-maths.h"
 
 #include <math.h>
 #include <string.h>
+
+static const char *const axis_names[TP_N_AXES] = { "x", "y", "z", "rx", "ry", "rz" };
+
+gboolean
+tp_axis_from_name (const char *name, TpAxis *axis)
+{
+  for (int i = 0; name != NULL && i < TP_N_AXES; i++) {
+    if (g_ascii_strcasecmp (name, axis_names[i]) == 0) {
+      *axis = (TpAxis) i;
+      return TRUE;
+    }
+  }
+  return FALSE;
+}
+
+const char *
+tp_axis_name (TpAxis axis)
+{
+  g_return_val_if_fail ((guint) axis < TP_N_AXES, NULL);
+  return axis_names[axis];
+}
 
 void
 tp_pose_identity (TpPose *p)
@@ -118,29 +141,7 @@ tp_rot_to_euler (const double R[9], double *rx, double *ry, double *rz)
 void
 tp_rot_from_quat (const double q[4], double R[9])
 {
-  double n = sqrt (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  double w, x, y, z;
-
-  if (n == 0.0) {
-    TpPose id;
-    tp_pose_identity (&id);
-    memcpy (R, id.R, sizeof id.R);
-    return;
-  }
-  w = q[0] / n;
-  x = q[1] / n;
-  y = q[2] / n;
-  z = q[3] / n;
-
-  R[0] = 1 - 2 * (y * y + z * z);
-  R[1] = 2 * (x * y - w * z);
-  R[2] = 2 * (x * z + w * y);
-  R[3] = 2 * (x * y + w * z);
-  R[4] = 1 - 2 * (x * x + z * z);
-  R[5] = 2 * (y * z - w * x);
-  R[6] = 2 * (x * z - w * y);
-  R[7] = 2 * (y * z + w * x);
-  R[8] = 1 - 2 * (x * x + y * y);
+  tp_maths_quat_to_rot (q, R);
 }
 
 /* Makes @q unit and canonical: w > 0, or for w = 0 the first non-zero component positive, so
@@ -245,77 +246,14 @@ tp_rot_angle_between (const double Ra[9], const double Rb[9])
   return 2.0 * atan2 (sqrt (q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), q[0]);
 }
 
-/* Eigenvector (unit) of the largest eigenvalue of the symmetric 4×4 @A, by cyclic Jacobi. */
-static void
-sym4_top_eigenvector (const double A[16], double v[4])
-{
-  double a[16], V[16] = { 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1 };
-  int best = 0;
-
-  memcpy (a, A, sizeof a);
-  for (int sweep = 0; sweep < 50; sweep++) {
-    double off = 0.0, diag = 0.0;
-    for (int i = 0; i < 4; i++) {
-      diag += a[5 * i] * a[5 * i];
-      for (int j = i + 1; j < 4; j++)
-        off += a[4 * i + j] * a[4 * i + j];
-    }
-    if (off <= 1e-34 * diag || off == 0.0)
-      break;
-    for (int p = 0; p < 4; p++) {
-      for (int q = p + 1; q < 4; q++) {
-        double apq = a[4 * p + q], theta, t, c, s;
-        if (apq == 0.0)
-          continue;
-        theta = (a[5 * q] - a[5 * p]) / (2.0 * apq);
-        t = fabs (theta) > 1e150 ? 0.5 / theta
-            : copysign (1.0, theta) / (fabs (theta) + sqrt (theta * theta + 1.0));
-        c = 1.0 / sqrt (t * t + 1.0);
-        s = t * c;
-        /* a <- J^T a J with J the (p, q) plane rotation [c s; -s c]. */
-        for (int k = 0; k < 4; k++) {
-          double akp = a[4 * k + p], akq = a[4 * k + q];
-          a[4 * k + p] = c * akp - s * akq;
-          a[4 * k + q] = s * akp + c * akq;
-        }
-        for (int k = 0; k < 4; k++) {
-          double apk = a[4 * p + k], aqk = a[4 * q + k];
-          a[4 * p + k] = c * apk - s * aqk;
-          a[4 * q + k] = s * apk + c * aqk;
-        }
-        for (int k = 0; k < 4; k++) {
-          double vkp = V[4 * k + p], vkq = V[4 * k + q];
-          V[4 * k + p] = c * vkp - s * vkq;
-          V[4 * k + q] = s * vkp + c * vkq;
-        }
-      }
-    }
-  }
-  for (int i = 1; i < 4; i++)
-    if (a[5 * i] > a[5 * best])
-      best = i;
-  for (int i = 0; i < 4; i++)
-    v[i] = V[4 * i + best];
-}
-
 void
 tp_rot_orthonormalize (double R[9])
 {
-  /* The rotation nearest to M in the Frobenius norm maximises tr(R(q)^T M) = q^T N q over
-   * unit quaternions (Horn 1987, Bar-Itzhack 2000): the top eigenvector of the symmetric N.
-   * Unlike the polar iteration R <- (R + R^-T)/2 this always yields a proper rotation, also
-   * for det(M) <= 0. */
-  const double *M = R;
-  double N[16] = {
-    M[0] + M[4] + M[8], M[7] - M[5], M[2] - M[6], M[3] - M[1],
-    M[7] - M[5], M[0] - M[4] - M[8], M[1] + M[3], M[2] + M[6],
-    M[2] - M[6], M[1] + M[3], M[4] - M[0] - M[8], M[5] + M[7],
-    M[3] - M[1], M[2] + M[6], M[5] + M[7], M[8] - M[0] - M[4],
-  };
-  double q[4];
-
-  sym4_top_eigenvector (N, q);
-  tp_rot_from_quat (q, R);
+  /* The rotation nearest to M in the Frobenius norm maximises tr(R(q)ᵀ·M) = qᵀ·N·q over unit
+   * quaternions (Horn 1987, Bar-Itzhack 2000): the top eigenvector of the symmetric N. Unlike
+   * the polar iteration R <- (R + R^-T)/2 this always yields a proper rotation, also for
+   * det(M) <= 0. */
+  tp_maths_rotation_from_correlation (R, R);
 }
 
 void

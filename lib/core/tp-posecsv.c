@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-posecsv.c — the pose table: CSV and JSON-lines rows, CSV loader. */
 #include <tagpose/tp-posecsv.h>
 #include <tagpose/tp-error.h>

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-refine.c — sub-pixel quad refinement: per-sample step centroids, TLS lines, intersections.
  *
  * Geometry lives in "ideal" pixels (distortion removed, tp_camera_undistort_points), where the
@@ -36,6 +37,7 @@
 #include <string.h>
 
 #include <tagpose/tp-error.h>
+#include "tp-maths.h"
 
 #define DEFAULT_WIDTH_AT_BORDER 8.0   /* tag36h11 */
 #define DEFAULT_MAX_HALFWIDTH_PX 3.0  /* 3.5 sigma of a 0.8 px blur and the pixel box */
@@ -55,7 +57,6 @@
 #define REJECT_SIGMAS 3.0
 #define MAD_TO_SIGMA 1.4826
 #define REJECT_FLOOR_PX 1e-3          /* noise-free edges: do not cut into quantisation ripple */
-#define COLLINEAR_EPS 1e-9            /* relative to the squared quad size */
 
 /* Corner i of the tag square [-1, 1]² in libapriltag's order. */
 static const double tag_corner[4][2] = { { -1, 1 }, { 1, 1 }, { 1, -1 }, { -1, -1 } };
@@ -104,87 +105,21 @@ tp_refine_params_init (TpRefineParams *p)
   p->camera = NULL;
 }
 
-/* The z component of (b - a) × (c - a). */
-static double
-cross2 (const double a[2], const double b[2], const double c[2])
-{
-  return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-}
-
-/* H·(x, y, 1), dehomogenised. */
-static void
-homography_apply (const double H[9], double x, double y, double out[2])
-{
-  double w = H[6] * x + H[7] * y + H[8];
-  out[0] = (H[0] * x + H[1] * y + H[2]) / w;
-  out[1] = (H[3] * x + H[4] * y + H[5]) / w;
-}
-
-/* Heckbert's square-to-quad mapping for the unit square (a, b) with (0,0), (1,0), (1,1),
- * (0,1) -> corners 0..3, composed with a = (x + 1)/2, b = (1 - y)/2. */
 gboolean
 tp_quad_homography (const double corners[4][2], double H[9])
 {
-  const double *p0 = corners[0], *p1 = corners[1], *p2 = corners[2], *p3 = corners[3];
-  double scale = 0.0, sx, sy, den, g, h, M[9];
-
-  for (int i = 0; i < 4; i++) {
-    double dx = corners[(i + 1) % 4][0] - corners[i][0];
-    double dy = corners[(i + 1) % 4][1] - corners[i][1];
-    if (!isfinite (dx) || !isfinite (dy))
-      return FALSE;
-    scale = MAX (scale, dx * dx + dy * dy);
-  }
-  for (int i = 0; i < 4; i++)
-    if (!(fabs (cross2 (corners[i], corners[(i + 1) % 4], corners[(i + 2) % 4]))
-            > COLLINEAR_EPS * scale))
-      return FALSE;
-
-  sx = p0[0] - p1[0] + p2[0] - p3[0];
-  sy = p0[1] - p1[1] + p2[1] - p3[1];
-  den = (p1[0] - p2[0]) * (p3[1] - p2[1]) - (p3[0] - p2[0]) * (p1[1] - p2[1]);
-  g = (sx * (p3[1] - p2[1]) - (p3[0] - p2[0]) * sy) / den;
-  h = ((p1[0] - p2[0]) * sy - sx * (p1[1] - p2[1])) / den;
-  M[0] = p1[0] - p0[0] + g * p1[0];
-  M[1] = p3[0] - p0[0] + h * p3[0];
-  M[2] = p0[0];
-  M[3] = p1[1] - p0[1] + g * p1[1];
-  M[4] = p3[1] - p0[1] + h * p3[1];
-  M[5] = p0[1];
-  M[6] = g;
-  M[7] = h;
-  M[8] = 1.0;
-
-  /* H = M · S, S = [0.5 0 0.5; 0 -0.5 0.5; 0 0 1], then scaled to H[8] = 1. */
-  for (int r = 0; r < 3; r++) {
-    double a = M[3 * r], b = M[3 * r + 1], c = M[3 * r + 2];
-    H[3 * r] = 0.5 * a;
-    H[3 * r + 1] = -0.5 * b;
-    H[3 * r + 2] = 0.5 * (a + b) + c;
-  }
-  for (int k = 0; k < 8; k++)
-    H[k] /= H[8];
-  H[8] = 1.0;
-  return TRUE;
+  return tp_maths_quad_homography (corners, H);
 }
 
 gboolean
 tp_quad_center (const double corners[4][2], double center[2])
 {
-  const double *a = corners[0], *b = corners[1], *c = corners[2], *d = corners[3];
-  double r[2] = { c[0] - a[0], c[1] - a[1] }, s[2] = { d[0] - b[0], d[1] - b[1] };
-  double den = r[0] * s[1] - r[1] * s[0];
-  double t, u;
+  double c[2];
 
-  if (!(fabs (den) > 0.0))
+  if (!tp_maths_quad_center (corners, c))
     return FALSE;
-  /* a + t·r = b + u·s */
-  t = ((b[0] - a[0]) * s[1] - (b[1] - a[1]) * s[0]) / den;
-  u = ((b[0] - a[0]) * r[1] - (b[1] - a[1]) * r[0]) / den;
-  if (!(t >= 0.0 && t <= 1.0 && u >= 0.0 && u <= 1.0))
-    return FALSE;
-  center[0] = a[0] + t * r[0];
-  center[1] = a[1] + t * r[1];
+  center[0] = c[0];
+  center[1] = c[1];
   return TRUE;
 }
 
@@ -261,35 +196,6 @@ fit_levels (const EdgeSample *s, int n, gboolean outer, gboolean linear, double 
   a = (sv - b * st) / n;
   *v0 = a;
   *v1 = a + b;
-}
-
-/* Median of @v (@n values, reordered), by quickselect. */
-static double
-median_in_place (double *v, int n)
-{
-  int lo = 0, hi = n - 1, k = n / 2;
-  while (lo < hi) {
-    double pivot = v[(lo + hi) / 2];
-    int i = lo, j = hi;
-    while (i <= j) {
-      while (v[i] < pivot)
-        i++;
-      while (v[j] > pivot)
-        j--;
-      if (i <= j) {
-        double tmp = v[i];
-        v[i++] = v[j];
-        v[j--] = tmp;
-      }
-    }
-    if (k <= j)
-      hi = j;
-    else if (k >= i)
-      lo = i;
-    else
-      break;
-  }
-  return v[k];
 }
 
 /* Which points of a run c + k·a_axis are read: the window |k| <= n_half and the level pairs
@@ -392,7 +298,7 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
   /* Outward normal: away from the tag centre. */
   n[0] = d[1] / len;
   n[1] = -d[0] / len;
-  homography_apply (H, 0.0, 0.0, centre);
+  tp_maths_homography_apply (H, 0.0, 0.0, centre);
   if (n[0] * (a[0] - centre[0]) + n[1] * (a[1] - centre[1]) < 0.0) {
     n[0] = -n[0];
     n[1] = -n[1];
@@ -403,8 +309,8 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
   for (int k = 0; k < 2; k++) {
     double t = k == 0 ? end_modules : 1.0 - end_modules, m0[2], m1[2];
     double Tx = T0[0] + t * (T1[0] - T0[0]), Ty = T0[1] + t * (T1[1] - T0[1]);
-    homography_apply (H, Tx - 0.5 * module_tag * nt[0], Ty - 0.5 * module_tag * nt[1], m0);
-    homography_apply (H, Tx + 0.5 * module_tag * nt[0], Ty + 0.5 * module_tag * nt[1], m1);
+    tp_maths_homography_apply (H, Tx - 0.5 * module_tag * nt[0], Ty - 0.5 * module_tag * nt[1], m0);
+    tp_maths_homography_apply (H, Tx + 0.5 * module_tag * nt[0], Ty + 0.5 * module_tag * nt[1], m1);
     module_px = MIN (module_px, fabs ((m1[0] - m0[0]) * n[0] + (m1[1] - m0[1]) * n[1]));
   }
   if (!(module_px >= MIN_MODULE_PX)) {
@@ -516,12 +422,14 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
     keep[i] = TRUE;
   }
 
-  /* One rejection round at 3 robust sigmas (median absolute residual). */
+  /* One rejection round at 3 robust sigmas (median absolute residual: the upper median,
+   * element n/2, as it always was here). */
   fit_line (s, keep, n_samples, &fit->line);
   for (int i = 0; i < n_samples; i++)
     res[i] = fabs (fit->line.n[0] * s[i].point[0] + fit->line.n[1] * s[i].point[1]
         - fit->line.c);
-  limit = MAX (REJECT_SIGMAS * MAD_TO_SIGMA * median_in_place (res, n_samples), REJECT_FLOOR_PX);
+  limit = MAX (REJECT_SIGMAS * MAD_TO_SIGMA * tp_maths_select (res, n_samples, n_samples / 2),
+      REJECT_FLOOR_PX);
   for (int i = 0; i < n_samples; i++) {
     keep[i] = fabs (fit->line.n[0] * s[i].point[0] + fit->line.n[1] * s[i].point[1]
         - fit->line.c) <= limit;
@@ -564,21 +472,6 @@ intersect (const Line *a, const Line *b, double out[2])
     return FALSE;
   out[0] = (a->c * b->n[1] - b->c * a->n[1]) / den;
   out[1] = (a->n[0] * b->c - b->n[0] * a->c) / den;
-  return TRUE;
-}
-
-/* TRUE for a strictly convex quad (either orientation). */
-static gboolean
-quad_is_convex (const double q[4][2])
-{
-  int sign = 0;
-  for (int i = 0; i < 4; i++) {
-    double c = cross2 (q[i], q[(i + 1) % 4], q[(i + 2) % 4]);
-    int si = c > 0.0 ? 1 : c < 0.0 ? -1 : 0;
-    if (si == 0 || (sign != 0 && si != sign))
-      return FALSE;
-    sign = si;
-  }
   return TRUE;
 }
 
@@ -640,7 +533,7 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
   for (pass = 0; pass < p.max_passes; pass++) {
     double H[9], next[4][2], moved = 0.0;
 
-    if (!quad_is_convex ((const double (*)[2]) quad)
+    if (!tp_maths_quad_is_convex ((const double (*)[2]) quad, NULL)
         || !tp_quad_homography ((const double (*)[2]) quad, H)) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
           "quad (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f) is not a convex quad%s",

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-plot.c — line plots drawn with cairo (toy text API), to RGB memory or PNG. */
 #include <tagpose/tp-plot.h>
 #include <tagpose/tp-error.h>

@@ -1,32 +1,27 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-steps.c — minimal incremental motion: staircase positions, eqs. 19–23, verdicts, Fig. 18. */
 #include <tagpose/tp-steps.h>
 #include <tagpose/tp-error.h>
 #include <tagpose/tp-fusion.h>
 #include <tagpose/tp-plot.h>
 #include <tagpose/tp-posecsv.h>
+#include "tp-maths.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const axis_names[] = { "x", "y", "z", "rx", "ry", "rz" };
-
 gboolean
 tp_steps_axis_from_name (const char *name, TpStepsAxis *axis)
 {
-  for (int i = 0; name != NULL && i < (int) G_N_ELEMENTS (axis_names); i++)
-    if (g_ascii_strcasecmp (name, axis_names[i]) == 0) {
-      *axis = (TpStepsAxis) i;
-      return TRUE;
-    }
-  return FALSE;
+  return tp_axis_from_name (name, axis);
 }
 
 const char *
 tp_steps_axis_name (TpStepsAxis axis)
 {
   g_return_val_if_fail (axis >= TP_STEPS_AXIS_X && axis <= TP_STEPS_AXIS_RZ, "?");
-  return axis_names[axis];
+  return tp_axis_name (axis);
 }
 
 gboolean
@@ -140,21 +135,6 @@ tp_steps_plateaus_staircase (const TpStepsSeries *s, int steps, int images, GErr
   return plateaus;
 }
 
-static int
-compare_doubles (const void *a, const void *b)
-{
-  double x = *(const double *) a, y = *(const double *) b;
-  return (x > y) - (x < y);
-}
-
-/* Median of @v (@n >= 1 values, reordered). */
-static double
-median_inplace (double *v, int n)
-{
-  qsort (v, n, sizeof (double), compare_doubles);
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 double
 tp_steps_noise_estimate (const double *x, int n)
 {
@@ -165,10 +145,10 @@ tp_steps_noise_estimate (const double *x, int n)
   d = g_new (double, n - 1);
   for (int k = 0; k < n - 1; k++)
     d[k] = x[k + 1] - x[k];
-  med = median_inplace (d, n - 1);
+  med = tp_maths_median (d, n - 1);
   for (int k = 0; k < n - 1; k++)
     d[k] = fabs (d[k] - med);
-  sigma = 1.4826 * median_inplace (d, n - 1) / G_SQRT2;
+  sigma = 1.4826 * tp_maths_median (d, n - 1) / G_SQRT2;
   g_free (d);
   return sigma;
 }

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: LGPL-2.1-or-later
 # libtagpose-meta: the GstMeta types, for the elements and for applications.
 libtagpose_meta = shared_library('tagpose-meta', files('tagpose-meta.c'),
   dependencies : [tagpose_dep, gst_dep, gst_video_dep],

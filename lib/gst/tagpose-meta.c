@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-meta.c — the detection and pose GstMetas (see tagpose-meta.h).
  *
  * Both metas carry pixel coordinates, so their API types are tagged "video", "size" and

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-meta.h — the GstMeta types tagpose's elements attach to video buffers.
  *
  * Library: libtagpose-meta (pkg-config tagpose-meta-1.0). Applications read these metas from an

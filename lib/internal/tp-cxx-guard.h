@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-cxx-guard.h — the C boundary of the C++ bridges (internal, C++ only): no exception
  * crosses into C. Each extern "C" bridge runs its body through tp_cxx_guard(). */
 #pragma once

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-family.c — libapriltag's tag families by name. */
 #include "tp-family.h"
 

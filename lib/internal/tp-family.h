@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-family.h — libapriltag's tag families by name (internal to libtagpose). */
 #pragma once
 

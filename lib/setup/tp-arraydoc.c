@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-arraydoc.c — printable drawings of a tag array: SVG, PDF and PNG through cairo.
  *
  * One drawing function, with user space in page millimetres, serves every output: the vector
@@ -21,6 +22,7 @@
 
 #include <tagpose/tp-error.h>
 #include "tp-family.h"
+#include "tp-maths.h"
 #include <tagpose/tp-render.h>
 
 #define PT_PER_MM (72.0 / 25.4)
@@ -167,15 +169,6 @@ check_length (const char *name, double value, gboolean zero_ok, GError **error)
   return FALSE;
 }
 
-static gboolean
-pose_is_finite (const TpPose *pose)
-{
-  for (int i = 0; i < 9; i++)
-    if (!isfinite (pose->R[i]))
-      return FALSE;
-  return isfinite (pose->t[0]) && isfinite (pose->t[1]) && isfinite (pose->t[2]);
-}
-
 /* Places @lut's tag @lt: its module-to-mm map and squares. */
 static gboolean
 place_tag (const TpLut *lut, const apriltag_family_t *family, const TpLutTag *lt, DocTag *dt,
@@ -195,7 +188,7 @@ place_tag (const TpLut *lut, const apriltag_family_t *family, const TpLutTag *lt
         family->ncodes - 1);
     return FALSE;
   }
-  if (!pose_is_finite (&lt->tag_in_array) || !(lt->size > 0.0 && isfinite (lt->size))) {
+  if (!tp_maths_pose_is_finite (&lt->tag_in_array) || !(lt->size > 0.0 && isfinite (lt->size))) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
         "array drawing: tag %d has a non-finite pose or size", lt->id);
     return FALSE;

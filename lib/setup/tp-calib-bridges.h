@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-calib-bridges.h — the OpenCV and Ceres bridges of the calibration (tp-calib-cv.cpp,
  * tp-calib-ceres.cpp), internal to libtagpose-setup. */
 #pragma once

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-calib-ceres.cpp — the Ceres bundle of the calibration behind a C API.
  *
  * Parameter blocks: the intrinsics (f, a, cx, cy) with fx = f and fy = a·f, so that square

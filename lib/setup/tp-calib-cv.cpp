@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-calib-cv.cpp — the cv::calibrateCamera bridge behind a C API.
  *
  * OpenCV's calibration takes single-precision points (CV_32F): 1e-4 px at 2500 px and 2 nm at

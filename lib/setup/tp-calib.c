@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-calib.c — the calibration session: views, tag rejection, eq. (17), array gauge.
  *
  * The solvers live in the bridges: cv::calibrateCamera in tp-calib-cv.cpp, the Ceres bundle in
@@ -11,6 +12,7 @@
 #include <tagpose/tp-refine.h>
 #include <tagpose/tp-render.h>
 #include "tp-family.h"
+#include "tp-maths.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -440,13 +442,6 @@ evaluate (TpCalib *c)
   c->rms_px = n > 0 ? sqrt (sum / n) : NAN;
 }
 
-static int
-compare_double (const void *a, const void *b)
-{
-  double x = *(const double *) a, y = *(const double *) b;
-  return (x > y) - (x < y);
-}
-
 /* Rejects the used tags whose RMS exceeds max(reject_px, reject_factor · median); returns how
  * many it rejected. */
 static int
@@ -468,8 +463,9 @@ reject_outliers (TpCalib *c, const TpCalibOptions *o)
     g_array_unref (rms);
     return 0;
   }
-  qsort (rms->data, rms->len, sizeof (double), compare_double);
-  limit = MAX (o->reject_px, o->reject_factor * g_array_index (rms, double, rms->len / 2));
+  /* The upper median (element n/2 in order). */
+  limit = MAX (o->reject_px, o->reject_factor
+      * tp_maths_select ((double *) rms->data, (int) rms->len, (int) rms->len / 2));
   g_array_unref (rms);
 
   for (guint i = 0; i < c->views->len; i++) {
@@ -871,41 +867,24 @@ tp_calib_distance (TpCalib *c, const TpCalibOptions *options, const int *ref_vie
 /* ---- array calibration ---- */
 
 /* The rigid transform @T that best maps the free tags' current corners onto the LUT's (least
- * squares, Kabsch through the nearest rotation to the cross-covariance). */
+ * squares, Horn / Kabsch). */
 static void
 gauge_transform (const TpCalib *c, const gboolean *free_tags, TpPose *T)
 {
-  double mean_x[3] = { 0 }, mean_y[3] = { 0 }, H[9] = { 0 };
-  int n = 0;
+  GArray *x = g_array_new (FALSE, FALSE, sizeof (double));   /* current corners, triples */
+  GArray *y = g_array_new (FALSE, FALSE, sizeof (double));   /* the LUT's */
 
   for (guint j = 0; j < tp_lut_size (c->lut); j++)
     for (int k = 0; free_tags[j] && k < 4; k++) {
-      double x[3];
-      corner_in_array (c, (int) j, k, x);
-      for (int a = 0; a < 3; a++) {
-        mean_x[a] += x[a];
-        mean_y[a] += tp_lut_get (c->lut, j)->corners[k][a];
-      }
-      n++;
+      double xk[3];
+      corner_in_array (c, (int) j, k, xk);
+      g_array_append_vals (x, xk, 3);
+      g_array_append_vals (y, tp_lut_get (c->lut, j)->corners[k], 3);
     }
-  for (int a = 0; a < 3; a++) {
-    mean_x[a] /= n;
-    mean_y[a] /= n;
-  }
-  for (guint j = 0; j < tp_lut_size (c->lut); j++)
-    for (int k = 0; free_tags[j] && k < 4; k++) {
-      double x[3];
-      const double *y = tp_lut_get (c->lut, j)->corners[k];
-      corner_in_array (c, (int) j, k, x);
-      for (int r = 0; r < 3; r++)
-        for (int s = 0; s < 3; s++)
-          H[3 * r + s] += (y[r] - mean_y[r]) * (x[s] - mean_x[s]);
-    }
-  memcpy (T->R, H, sizeof (H));
-  tp_rot_orthonormalize (T->R);
-  tp_rot_apply (T->R, mean_x, T->t);
-  for (int a = 0; a < 3; a++)
-    T->t[a] = mean_y[a] - T->t[a];
+  tp_maths_rigid_fit ((const double *) x->data, (const double *) y->data, (int) (x->len / 3),
+      T->R, T->t);
+  g_array_unref (x);
+  g_array_unref (y);
 }
 
 /* Moves the free tags by @T and the views by T⁻¹, which leaves every image unchanged. */

@@ -1,24 +1,14 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-design.c — sizing camera, lens and tag array (paper eqs. 3–10) and the sweep that checks
  * which tags stay in view over the travel. The method: docs/DESIGN.md. */
 #include <tagpose/tp-design.h>
 #include <tagpose/tp-error.h>
+#include <tagpose/tp-h811.h>
 #include "tp-family.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-/* The paper's H-811 set-up (§4.1, 4.2, 5.1, eq. 18). */
-#define H811_PIXEL_MM 3.45e-3
-#define H811_RES_X 2448
-#define H811_RES_Y 2048
-#define H811_FOCAL_MM 35.0
-#define H811_DISTANCE_MM 48.0
-#define H811_FX_PX 13742.116
-/* The distance from eq. (18)'s projection centre at which the camera sees 1.5434 sensor
- * widths: the paper's FOV of 13.03 × 10.91 mm (docs/DESIGN.md). */
-#define H811_CALIBRATED_DISTANCE_MM 73.173
-#define H811_TAG_MM 2.4
 
 void
 tp_design_params_init (TpDesignParams *p)
@@ -36,20 +26,21 @@ void
 tp_design_params_init_h811 (TpDesignParams *p, TpDesignH811Path path)
 {
   tp_design_params_init (p);
-  p->pixel_mm = H811_PIXEL_MM;
-  p->res_x = H811_RES_X;
-  p->res_y = H811_RES_Y;
-  p->focal_mm = H811_FOCAL_MM;
+  p->pixel_mm = TP_H811_PIXEL_MM;
+  p->res_x = TP_H811_RES_X;
+  p->res_y = TP_H811_RES_Y;
+  p->focal_mm = TP_H811_FOCAL_MM;
   if (path == TP_DESIGN_H811_CALIBRATED) {
-    p->distance_mm = H811_CALIBRATED_DISTANCE_MM;
-    p->image_distance_mm = H811_FX_PX * H811_PIXEL_MM;
+    /* The pinhole distance at which eq. (18)'s camera sees the paper's FOV (tp-h811.h). */
+    p->distance_mm = TP_H811_HOME_DISTANCE_MM;
+    p->image_distance_mm = TP_H811_IMAGE_DISTANCE_MM;
   } else {
-    p->distance_mm = H811_DISTANCE_MM;
+    p->distance_mm = TP_H811_WORKING_DISTANCE_MM;
   }
-  p->travel_mm[0] = 17.0;
-  p->travel_mm[1] = 16.0;
-  p->travel_mm[2] = 6.5;
-  p->tag_mm = H811_TAG_MM;
+  p->travel_mm[0] = TP_H811_TRAVEL_X_MM;
+  p->travel_mm[1] = TP_H811_TRAVEL_Y_MM;
+  p->travel_mm[2] = TP_H811_TRAVEL_Z_MM;
+  p->tag_mm = TP_H811_TAG_MM;
   p->n_x = 2;
   p->n_y = 2;
 }
@@ -57,9 +48,9 @@ tp_design_params_init_h811 (TpDesignParams *p, TpDesignH811Path path)
 void
 tp_design_h811_rotation (double travel_deg[3])
 {
-  travel_deg[0] = 10.0;
-  travel_deg[1] = 10.0;
-  travel_deg[2] = 21.0;
+  travel_deg[0] = TP_H811_TRAVEL_RX_DEG;
+  travel_deg[1] = TP_H811_TRAVEL_RY_DEG;
+  travel_deg[2] = TP_H811_TRAVEL_RZ_DEG;
 }
 
 /* Sets @error unless @value is finite and > 0 (or >= 0 with @zero_ok). */

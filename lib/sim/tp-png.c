@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-png.c — 8-bit grey PNG files through libpng. */
 #include <tagpose/tp-render.h>
 

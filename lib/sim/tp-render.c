@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-render.c — synthetic images of a tag array: exact area coverage, blur, exposure, noise.
  *
  * Geometry. Every pixel corner (u ± 0.5, v ± 0.5) gets its ray, distortion removed
@@ -36,6 +37,7 @@
 
 #include <tagpose/tp-error.h>
 #include "tp-family.h"
+#include "tp-maths.h"
 
 /* Labels of a point: >= 0 is a module, tag_index · LABEL_STRIDE + row · total_width + col. */
 #define LABEL_PLATE (-1)
@@ -688,15 +690,6 @@ quantise (const float *img, int w, int h, const TpRenderParams *params, guint8 *
 }
 
 static gboolean
-pose_is_finite (const TpPose *pose)
-{
-  for (int i = 0; i < 9; i++)
-    if (!isfinite (pose->R[i]))
-      return FALSE;
-  return isfinite (pose->t[0]) && isfinite (pose->t[1]) && isfinite (pose->t[2]);
-}
-
-static gboolean
 check_level (const char *name, double value, GError **error)
 {
   if (isfinite (value))
@@ -747,13 +740,13 @@ check_args (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
         "render: noise sigma must be finite and >= 0 (got %g)", p->noise_sigma);
     return FALSE;
   }
-  if (!pose_is_finite (pose)) {
+  if (!tp_maths_pose_is_finite (pose)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "render: the pose is not finite");
     return FALSE;
   }
   for (guint i = 0; i < tp_lut_size (lut); i++) {
     const TpLutTag *tag = tp_lut_get (lut, i);
-    if (!pose_is_finite (&tag->tag_in_array) || !(tag->size > 0.0 && isfinite (tag->size))) {
+    if (!tp_maths_pose_is_finite (&tag->tag_in_array) || !(tag->size > 0.0 && isfinite (tag->size))) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
           "render: tag %d has a non-finite pose or size", tag->id);
       return FALSE;

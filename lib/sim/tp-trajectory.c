@@ -1,7 +1,9 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-trajectory.c — staircases, sines, random poses and pose lists. */
 #include <tagpose/tp-trajectory.h>
 #include <tagpose/tp-error.h>
 #include <tagpose/tp-posecsv.h>
+#include "tp-maths.h"
 
 #include <math.h>
 #include <string.h>
@@ -10,27 +12,6 @@ struct _TpTrajectory {
   GArray *positions;          /* TpPose */
   guint frames_per_position;  /* >= 1 */
 };
-
-static const char *const axis_names[TP_N_AXES] = { "x", "y", "z", "rx", "ry", "rz" };
-
-gboolean
-tp_axis_from_name (const char *name, TpAxis *axis)
-{
-  for (int i = 0; name != NULL && i < TP_N_AXES; i++) {
-    if (g_ascii_strcasecmp (name, axis_names[i]) == 0) {
-      *axis = (TpAxis) i;
-      return TRUE;
-    }
-  }
-  return FALSE;
-}
-
-const char *
-tp_axis_name (TpAxis axis)
-{
-  g_return_val_if_fail ((guint) axis < TP_N_AXES, NULL);
-  return axis_names[axis];
-}
 
 /* Splits @text at commas into exactly @n stripped fields (g_strfreev), or NULL. */
 static char **
@@ -118,7 +99,7 @@ params_are_finite (const double params[TP_N_AXES], const char *what, GError **er
   for (int i = 0; i < TP_N_AXES; i++) {
     if (!isfinite (params[i])) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "%s %s is not finite", what,
-          axis_names[i]);
+          tp_axis_name ((TpAxis) i));
       return FALSE;
     }
   }
@@ -151,18 +132,6 @@ trajectory_wrap (GArray *positions, guint frames_per_position)
   return t;
 }
 
-static gboolean
-pose_is_finite (const TpPose *p)
-{
-  for (int i = 0; i < 9; i++)
-    if (!isfinite (p->R[i]))
-      return FALSE;
-  for (int i = 0; i < 3; i++)
-    if (!isfinite (p->t[i]))
-      return FALSE;
-  return TRUE;
-}
-
 TpTrajectory *
 tp_trajectory_new (const TpPose *poses, guint n_poses, guint frames_per_pose, GError **error)
 {
@@ -177,7 +146,7 @@ tp_trajectory_new (const TpPose *poses, guint n_poses, guint frames_per_pose, GE
     return NULL;
   }
   for (guint i = 0; i < n_poses; i++) {
-    if (!pose_is_finite (&poses[i])) {
+    if (!tp_maths_pose_is_finite (&poses[i])) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "pose %u is not finite", i);
       return NULL;
     }
@@ -278,7 +247,7 @@ tp_trajectory_new_random (const double base[TP_N_AXES], const double half_range[
   for (int i = 0; i < TP_N_AXES; i++) {
     if (half_range[i] < 0.0) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "range of %s must be >= 0 (got %g)",
-          axis_names[i], half_range[i]);
+          tp_axis_name ((TpAxis) i), half_range[i]);
       return NULL;
     }
   }

@@ -1,5 +1,6 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose.h — libtagpose, the measuring core: detection, corner fit, LUT, camera, solvers,
- * fusion, pose maths, the pose table. What the plugin and embedding applications link
+ * fusion, pose maths, the pose table, the paper's H-811 constants. What the plugin and embedding applications link
  * (pkg-config tagpose). No GStreamer. Simulation, set-up and evaluation have their own
  * libraries and umbrella headers: tagpose-sim.h, tagpose-setup.h, tagpose-eval.h. */
 #pragma once
@@ -14,3 +15,4 @@
 #include <tagpose/tp-pnp.h>
 #include <tagpose/tp-fusion.h>
 #include <tagpose/tp-posecsv.h>
+#include <tagpose/tp-h811.h>

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-camera.h — pinhole camera with OpenCV's distortion model.
  *
  * Pixel coordinates follow OpenCV: the centre of the top-left pixel is (0, 0).

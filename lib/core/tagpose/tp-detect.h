@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-detect.h — AprilTag detection over libapriltag.
  *
  * Detects on a borrowed 8-bit plane without copying it (except with quad_sigma set and

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-error.h — the GError domain of libtagpose. */
 #pragma once
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-export.h — TP_API marks the functions a tagpose library exports; everything else is
  * built with -fvisibility=hidden and stays inside its library. */
 #pragma once

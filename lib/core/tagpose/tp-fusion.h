@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-fusion.h — fusing per-tag array poses into one platform pose (paper §4.8).
  *
  * MAD outlier rejection on each of the six components (translation, and the rotation vector

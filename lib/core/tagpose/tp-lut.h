@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-lut.h — the tag look-up table: where each tag sits on the array.
  *
  * File format: docs/LUT-FORMAT.md. A text file with '#' comments, a header declaring

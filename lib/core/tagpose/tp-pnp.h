@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-pnp.h — Perspective-n-Point solvers, per tag or joint over the array.
  *
  * Corners come in OpenCV pixel convention and are undistorted first (tp_camera_undistort_points),
@@ -15,7 +16,8 @@
 G_BEGIN_DECLS
 
 /* Solver names as used by the `solver` property: "apriltag", "sqpnp", "epnp", "ippe",
- * "ippe-square", "iterative". */
+ * "ippe-square", "iterative". The values are stable; what each one is and supports comes from
+ * one table in tp-pnp.c (tp_solver_info(), docs/SOLVERS.md "Adding a solver"). */
 typedef enum {
   TP_SOLVER_APRILTAG = 0,  /* libapriltag estimate_tag_pose (homography + orthogonal iteration);
                               joint mode: our own N-point orthogonal iteration (Lu et al. 2000) */
@@ -32,7 +34,29 @@ typedef enum {
   TP_PNP_JOINT,            /* one solve over all corners of all tags in the LUT */
 } TpPnpMode;
 
-/* Static name of @s ("apriltag", ...). */
+/* One row of the solver table: what a solver is and what it supports. Static, owned by the
+ * library; fields may be added at the end, so only ever use it through tp_solver_info(). */
+typedef struct {
+  TpSolver solver;          /* its value (the row's index) */
+  const char *name;         /* "sqpnp": tp_solver_name(), the pnp element's enum nick */
+  const char *description;  /* one line, the pnp element's enum value name */
+  int opencv_flag;          /* the cv::SolvePnPMethod value it runs (per tag and in
+                               tp_pnp_solve_points), or -1: its own implementation
+                               (libapriltag's per tag, tagpose's joint) */
+  TpSolver joint_solver;    /* the solver joint mode runs: itself, or another (ippe-square: ippe) */
+  gboolean per_tag;         /* usable per tag (TP_PNP_PER_TAG) */
+  gboolean joint;           /* usable over all corners (TP_PNP_JOINT) */
+  int min_points;           /* fewest points its method accepts (one tag gives 4) */
+  gboolean planar_only;     /* needs coplanar object points */
+  gboolean square_only;     /* needs the 4 corners of one square, in tag order */
+  gboolean two_solutions;   /* may return two solutions: per tag, `ambiguity` is then set */
+} TpSolverInfo;
+
+/* Number of solvers, TP_SOLVER_COUNT: the values 0 .. count - 1 are all valid. */
+TP_API int tp_solver_count (void);
+/* The table row of @s (static), or NULL if @s is not a solver. */
+TP_API const TpSolverInfo *tp_solver_info (TpSolver s);
+/* Static name of @s ("apriltag", ...); "(invalid)" if @s is not a solver. */
 TP_API const char *tp_solver_name (TpSolver s);
 /* Parses a solver name; FALSE if unknown. */
 TP_API gboolean tp_solver_from_name (const char *name, TpSolver *out);

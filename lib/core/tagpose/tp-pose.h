@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-pose.h — rigid transforms and rotation conversions.
  *
  * Conventions (see docs/CONVENTIONS.md):
@@ -67,5 +68,26 @@ TP_API void tp_pose_from_xyz_euler_deg (double x, double y, double z,
 
 /* Splits a pose into x, y, z and rx, ry, rz in degrees (R = Rz·Ry·Rx). Any output may be NULL. */
 TP_API void tp_pose_to_xyz_euler_deg (const TpPose *p, double xyz[3], double euler_deg[3]);
+
+/* The six pose parameters, in the order of a pose option "X,Y,Z,RX,RY,RZ" and of the posesink
+ * CSV: x, y, z (length unit) and the Euler angles rx, ry, rz (degrees at the interfaces,
+ * R = Rz·Ry·Rx). The one axis enum of all tagpose libraries (trajectories, staircases;
+ * TpStepsAxis in tp-steps.h is an alias of it). */
+typedef enum {
+  TP_AXIS_X,
+  TP_AXIS_Y,
+  TP_AXIS_Z,
+  TP_AXIS_RX,
+  TP_AXIS_RY,
+  TP_AXIS_RZ,
+  TP_N_AXES
+} TpAxis;
+
+/* The axis called @name ("x", "y", "z", "rx", "ry", "rz", any case). FALSE if unknown
+ * (@axis untouched). */
+TP_API gboolean tp_axis_from_name (const char *name, TpAxis *axis);
+
+/* The name of @axis ("x" ... "rz"). Static string; NULL (with a critical) if invalid. */
+TP_API const char *tp_axis_name (TpAxis axis);
 
 G_END_DECLS

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-posecsv.h — the pose table that posesink writes and tools read.
  *
  * CSV header: frame,pts_ns,tags_used,tags_rejected,x,y,z,rx,ry,rz,qw,qx,qy,qz,rms_px

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-refine.h — sub-pixel refinement of a tag's quad (the four corners of its black square).
  *
  * Pixel coordinates follow OpenCV (centre of the top-left pixel at (0, 0)); corner order is

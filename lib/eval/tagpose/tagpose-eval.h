@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tagpose-eval.h — libtagpose-eval: judging measurements: ISO 230-2 minimal incremental
  * motion (paper eqs. 19-23) and PNG plots (pkg-config tagpose-eval). */
 #pragma once

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-plot.h — small line plots as images (cairo): axes with nice-number ticks, labels, title,
  * legend. Enough for a measurement series (the paper's Fig. 18), nothing more.
  */

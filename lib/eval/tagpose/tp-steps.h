@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-steps.h — minimal incremental motion (paper §5.3, eqs. 19–23; DIN ISO 230-2, ASME B5.54).
  *
  * A staircase of n steps of size S forward and n back visits P = 2n + 1 positions j = 0..2n,
@@ -25,20 +26,23 @@
 
 G_BEGIN_DECLS
 
-/* The axis of a staircase: a pose parameter of the posesink CSV. */
-typedef enum {
-  TP_STEPS_AXIS_X,      /* translation, LUT unit */
-  TP_STEPS_AXIS_Y,
-  TP_STEPS_AXIS_Z,
-  TP_STEPS_AXIS_RX,     /* Euler angle (R = Rz·Ry·Rx), degrees */
-  TP_STEPS_AXIS_RY,
-  TP_STEPS_AXIS_RZ,
-} TpStepsAxis;
+/* The axis of a staircase: a pose parameter of the posesink CSV, x, y, z (LUT unit) or the
+ * Euler angles rx, ry, rz (R = Rz·Ry·Rx, degrees). An alias of libtagpose's TpAxis
+ * (tp-pose.h), kept under its former name with the same values: TP_STEPS_AXIS_X == TP_AXIS_X
+ * ... TP_STEPS_AXIS_RZ == TP_AXIS_RZ. New code may use either. */
+typedef TpAxis TpStepsAxis;
+#define TP_STEPS_AXIS_X TP_AXIS_X      /* translation, LUT unit */
+#define TP_STEPS_AXIS_Y TP_AXIS_Y
+#define TP_STEPS_AXIS_Z TP_AXIS_Z
+#define TP_STEPS_AXIS_RX TP_AXIS_RX    /* Euler angle (R = Rz·Ry·Rx), degrees */
+#define TP_STEPS_AXIS_RY TP_AXIS_RY
+#define TP_STEPS_AXIS_RZ TP_AXIS_RZ
 
-/* Parses "x", "y", "z", "rx", "ry", "rz" (case-insensitive). FALSE for anything else. */
+/* Parses "x", "y", "z", "rx", "ry", "rz" (case-insensitive). FALSE for anything else. The same
+ * as tp_axis_from_name(). */
 TP_API gboolean tp_steps_axis_from_name (const char *name, TpStepsAxis *axis);
 
-/* The name of @axis ("x" .. "rz"). Static string. */
+/* The name of @axis ("x" .. "rz"), as tp_axis_name(). Static string; "?" if invalid. */
 TP_API const char *tp_steps_axis_name (TpStepsAxis axis);
 
 /* TRUE for rx, ry, rz. */

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-arraydoc.h — printable drawings of a tag array at exact scale (SVG, PDF, PNG).
  *
  * The page shows the array as the camera sees it at home (x right, y down: a tag's module row 0

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-calib.h — camera and array calibration on images of the tag array (paper §5.2).
  *
  * A TpCalib session collects views (the detected corners of the LUT's tags in one image) and

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-design.h — sizing camera, lens and tag array for a mechanism (paper §4.1–4.3, eqs. 3–10),
  * and checking by a sweep over the travel which tags stay in view.
  *
@@ -45,8 +46,9 @@ TP_API void tp_design_params_init (TpDesignParams *p);
 typedef enum {
   TP_DESIGN_H811_FORMULA,    /* the paper's stated inputs through its formulas: thin lens,
                               * g = 48 mm, f = 35 mm (spacer already in g) */
-  TP_DESIGN_H811_CALIBRATED, /* eq. (18)'s b = 13742.116 px · 3.45 µm and g = 73.173 mm: the
-                              * pinhole distance at which the paper's FOV is seen */
+  TP_DESIGN_H811_CALIBRATED, /* eq. (18)'s b = 13742.116 px · 3.45 µm and g = 73.173 mm
+                              * (TP_H811_HOME_DISTANCE_MM, tp-h811.h): the pinhole distance
+                              * at which the paper's FOV is seen */
 } TpDesignH811Path;
 
 /* The paper's H-811 set-up (§4.1–4.3, 5.1): 2448×2048 px of 3.45 µm, mono, spx 1,

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-render.h — synthetic images of a tag array seen through a camera model.
  *
  * Area-correct: a pixel that straddles an edge is supersampled. Then defocus blur, exposure and

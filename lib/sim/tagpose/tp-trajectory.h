@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-trajectory.h — poses of the array in the camera, frame by frame.
  *
  * A trajectory is a list of distinct poses ("positions"), each shown for the same number of
@@ -17,25 +18,10 @@
 
 G_BEGIN_DECLS
 
-/* The six pose parameters, in the order of a pose option "X,Y,Z,RX,RY,RZ". */
-typedef enum {
-  TP_AXIS_X,
-  TP_AXIS_Y,
-  TP_AXIS_Z,
-  TP_AXIS_RX,
-  TP_AXIS_RY,
-  TP_AXIS_RZ,
-  TP_N_AXES
-} TpAxis;
+/* TpAxis, tp_axis_from_name() and tp_axis_name(): tp-pose.h (libtagpose). */
 
 /* Opaque; free with tp_trajectory_free(). */
 typedef struct _TpTrajectory TpTrajectory;
-
-/* The axis called @name ("x", "y", "z", "rx", "ry", "rz", any case). FALSE if unknown. */
-TP_API gboolean tp_axis_from_name (const char *name, TpAxis *axis);
-
-/* The name of @axis ("x" ... "rz"). Static string. */
-TP_API const char *tp_axis_name (TpAxis axis);
 
 /* Parses "X,Y,Z,RX,RY,RZ" (millimetres and degrees) into @params: lengths divided by
  * @unit_in_mm (millimetres per LUT unit), so in the LUT unit; angles in degrees. */
