@@ -13,6 +13,7 @@
 #include <glib/gstdio.h>
 
 #include "tp-test-util.h"
+#include <tagpose/tp-h811.h>
 #include <tagpose/tp-camera.h>
 #include <tagpose/tp-error.h>
 
@@ -243,12 +244,13 @@ test_load_h811 (void **state)
 
   assert_true (tp_camera_load (path, &cam, &error));
   assert_null (error);
-  assert_int_equal (cam.width, 2448);
-  assert_int_equal (cam.height, 2048);
-  assert_double_near (cam.K[0], 13742.116, 0);
-  assert_double_near (cam.K[4], 13742.116, 0);
-  assert_double_near (cam.K[2], 1224, 0);
-  assert_double_near (cam.K[5], 1024, 0);
+  /* data/h811-camera.yml is the file form of tp-h811.h's camera. */
+  assert_int_equal (cam.width, TP_H811_RES_X);
+  assert_int_equal (cam.height, TP_H811_RES_Y);
+  assert_double_near (cam.K[0], TP_H811_FX_PX, 0);
+  assert_double_near (cam.K[4], TP_H811_FX_PX, 0);
+  assert_double_near (cam.K[2], TP_H811_CX_PX, 0);
+  assert_double_near (cam.K[5], TP_H811_CY_PX, 0);
   assert_double_near (cam.K[8], 1, 0);
   assert_double_near (cam.K[1] + cam.K[3] + cam.K[6] + cam.K[7], 0, 0);
   assert_int_equal (cam.n_dist, 5);

@@ -60,7 +60,7 @@ setup_frames (void **state)
   tp_render_params_init (&rp);
   rp.noise_sigma = 2.0;
   GRand *rng = g_rand_new_with_seed (20220303);
-  const double home_z = 13742.116 * 13.03 / 2448;
+  const double home_z = TP_H811_HOME_DISTANCE_MM;
   guint8 *img = g_malloc ((gsize) fx.cam.width * fx.cam.height);
   GString *csv = g_string_new (tp_pose_csv_header ());
   g_string_append_c (csv, '\n');
@@ -271,28 +271,28 @@ run_and_score (const Limits *lim)
 /* The limits, per solver and mode: about 3x the worst error each showed on these frames
  * (seeded: the same on every run), rounded up to two digits. The worst errors measured, x y z
  * in um, rx ry rz in degrees, were
- *   joint   apriltag, sqpnp, iterative  0.0079 0.0041 0.149  0.00164 0.00116 0.000102
- *           epnp                        0.0057 0.0043 0.160  0.00134 0.00158 0.000175
- *           ippe, ippe-square           0.0122 0.0041 0.194  0.00191 0.00187 0.000073
- *   per-tag apriltag                    0.064  0.048  0.99   0.0140  0.0148  0.00036
- *           sqpnp, iterative            0.0254 0.0145 0.381  0.00532 0.00537 0.00035
- *           epnp                        0.058  0.049  1.94   0.0126  0.0142  0.00040
- *           ippe, ippe-square           0.0198 0.0101 0.556  0.00775 0.00401 0.00040
+ *   joint   apriltag, sqpnp, iterative   0.00924 0.00455 0.129 0.00148 0.00118 5.5e-05
+ *           epnp                         0.00538 0.0037 0.147 0.00136 0.00158 0.000115
+ *           ippe, ippe-square            0.014 0.00593 0.251 0.00178 0.00199 4.42e-05
+ *   per-tag apriltag                     0.0745 0.037 2.24 0.0186 0.0195 0.00037
+ *           sqpnp, iterative             0.0208 0.0143 0.481 0.00554 0.00827 0.000159
+ *           epnp                         0.11 0.107 1.82 0.021 0.0224 0.000421
+ *           ippe, ippe-square            0.0168 0.0378 0.648 0.004 0.00548 0.00028
  * Joint solves use all corners of all tags in one solve; per-tag solves are fused by madfuse.
  *                                 x um    y um    z um   rx deg   ry deg   rz deg */
 static const Limits limits[] = {
-  { "apriltag", "joint",         { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
-  { "sqpnp", "joint",            { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
-  { "iterative", "joint",        { 0.024,  0.013,  0.45,  0.005,   0.0035,  0.00031 } },
-  { "epnp", "joint",             { 0.018,  0.013,  0.49,  0.0041,  0.0048,  0.00053 } },
-  { "ippe", "joint",             { 0.037,  0.013,  0.59,  0.0058,  0.0057,  0.00023 } },
-  { "ippe-square", "joint",      { 0.037,  0.013,  0.59,  0.0058,  0.0057,  0.00023 } },
-  { "apriltag", "per-tag",       { 0.2,    0.15,   3.0,   0.042,   0.045,   0.0011 } },
-  { "sqpnp", "per-tag",          { 0.077,  0.044,  1.2,   0.016,   0.017,   0.0011 } },
-  { "iterative", "per-tag",      { 0.077,  0.044,  1.2,   0.016,   0.017,   0.0011 } },
-  { "epnp", "per-tag",           { 0.18,   0.15,   5.9,   0.038,   0.043,   0.0012 } },
-  { "ippe", "per-tag",           { 0.06,   0.031,  1.7,   0.024,   0.013,   0.0013 } },
-  { "ippe-square", "per-tag",    { 0.06,   0.031,  1.7,   0.024,   0.013,   0.0013 } },
+  { "apriltag", "joint",       { 0.028, 0.014, 0.39, 0.0045, 0.0036, 0.00017 } },
+  { "sqpnp", "joint",          { 0.028, 0.014, 0.39, 0.0045, 0.0036, 0.00017 } },
+  { "iterative", "joint",      { 0.028, 0.014, 0.39, 0.0045, 0.0036, 0.00017 } },
+  { "epnp", "joint",           { 0.017, 0.012, 0.44, 0.0041, 0.0048, 0.00035 } },
+  { "ippe", "joint",           { 0.043, 0.018, 0.76, 0.0054, 0.006, 0.00014 } },
+  { "ippe-square", "joint",    { 0.043, 0.018, 0.76, 0.0054, 0.006, 0.00014 } },
+  { "apriltag", "per-tag",     { 0.23, 0.12, 6.8, 0.056, 0.059, 0.0012  } },
+  { "sqpnp", "per-tag",        { 0.063, 0.044, 1.5, 0.017, 0.025, 0.00048 } },
+  { "iterative", "per-tag",    { 0.063, 0.044, 1.5, 0.017, 0.025, 0.00048 } },
+  { "epnp", "per-tag",         { 0.34, 0.33, 5.5, 0.064, 0.068, 0.0013  } },
+  { "ippe", "per-tag",         { 0.051, 0.12, 2, 0.012, 0.017, 0.00085 } },
+  { "ippe-square", "per-tag",  { 0.051, 0.12, 2, 0.012, 0.017, 0.00085 } },
 };
 
 static const Limits *

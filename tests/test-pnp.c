@@ -15,11 +15,11 @@
 #include <tagpose/tagpose-sim.h>
 
 /* The paper's camera and array (Schempp & Schulz 2022): 2448×2048 px, f = 13742.116 px,
- * 9×9 tag36h11 tags of 2.4 mm with 1.3 mm gaps, 73.14 mm from the camera at home. */
-#define CAM_W 2448
-#define CAM_H 2048
-#define CAM_F 13742.116
-#define HOME_Z 73.14
+ * 9×9 tag36h11 tags of 2.4 mm with 1.3 mm gaps, 73.173 mm from the camera at home (tp-h811.h). */
+#define CAM_W TP_H811_RES_X
+#define CAM_H TP_H811_RES_Y
+#define CAM_F TP_H811_FX_PX
+#define HOME_Z TP_H811_HOME_DISTANCE_MM
 #define N_POSES 12
 
 #define assert_error(err, dom, c) do { \

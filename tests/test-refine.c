@@ -18,12 +18,13 @@
 #include <apriltag/tagStandard41h12.h>
 
 #include "tp-test-util.h"
+#include <tagpose/tp-h811.h>
 #include <tagpose/tagpose-sim.h>
 #include <tagpose/tp-error.h>
 #include <tagpose/tp-lut.h>
 #include <tagpose/tp-refine.h>
 
-#define HOME_Z_MM 73.145
+#define HOME_Z_MM TP_H811_HOME_DISTANCE_MM
 #define SEED_ERROR_PX 0.3         /* perturbed seeds: truth ± this, uniform per coordinate */
 #define NOISE_DN 2.0
 
@@ -57,7 +58,8 @@ typedef struct {
 static void
 paper_camera (TpCamera *cam)
 {
-  tp_camera_init_pinhole (cam, 2448, 2048, 13742.116, 13742.116, 1224.0, 1024.0);
+  tp_camera_init_pinhole (cam, TP_H811_RES_X, TP_H811_RES_Y, TP_H811_FX_PX, TP_H811_FX_PX,
+      TP_H811_CX_PX, TP_H811_CY_PX);
 }
 
 /* 640×512 at f = 2400 px: tags of ~79 px; @distorted adds ~3.6 px of barrel distortion at the

@@ -19,6 +19,7 @@
 #include <apriltag/tagStandard41h12.h>
 
 #include "tp-test-util.h"
+#include <tagpose/tp-h811.h>
 #include <tagpose/tagpose-sim.h>
 #include <tagpose/tp-error.h>
 #include <tagpose/tp-posecsv.h>
@@ -26,7 +27,7 @@
 #define WIDTH 640
 #define HEIGHT 512
 #define FOCAL_PX 2400.0           /* 2.4 mm tags at 73 mm are ~79 px */
-#define HOME_Z_MM 73.14
+#define HOME_Z_MM TP_H811_HOME_DISTANCE_MM
 #define TAG_SIZE_MM 2.4
 #define TAG_GAP_MM 1.3
 /* libapriltag's corners on an exact rendering (px): see assert_corner_accuracy. The scatter

@@ -362,7 +362,7 @@ test_truth_row (void **state)
   char *lut_path = tp_test_data_path ("h811.lut");
   char *cam_path = tp_test_data_path ("h811-camera.yml");
   TpLut *lut = tp_lut_load (lut_path, &error);
-  const double home[TP_N_AXES] = { 0, 0, 13742.116 * 13.03 / 2448.0, 0, 0, 0 };
+  const double home[TP_N_AXES] = { 0, 0, TP_H811_HOME_DISTANCE_MM, 0, 0, 0 };
   TpTrajectory *t = tp_trajectory_new_staircase (home, TP_AXIS_Z, 200.0, 1, 1, &error);
   TpCamera cam, corner;
   TpPoseRow row;
