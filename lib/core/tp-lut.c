@@ -41,26 +41,14 @@ sub3 (const double a[3], const double b[3], double out[3])
     out[i] = a[i] - b[i];
 }
 
-static void
-cross3 (const double a[3], const double b[3], double out[3])
-{
-  out[0] = a[1] * b[2] - a[2] * b[1];
-  out[1] = a[2] * b[0] - a[0] * b[2];
-  out[2] = a[0] * b[1] - a[1] * b[0];
-}
 
-static double
-dot3 (const double a[3], const double b[3])
-{
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
 
 static double
 dist3 (const double a[3], const double b[3])
 {
   double d[3];
   sub3 (a, b, d);
-  return sqrt (dot3 (d, d));
+  return sqrt (tp_maths_dot3 (d, d));
 }
 
 /* ---- construction ---- */
@@ -201,13 +189,13 @@ check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
       return FALSE;
     }
     mean_edge += edge / 4;
-    cross3 (c[i], c[(i + 1) % 4], n);   /* Newell's polygon normal */
+    tp_maths_cross3 (c[i], c[(i + 1) % 4], n);   /* Newell's polygon normal */
     for (int a = 0; a < 3; a++) {
       normal[a] += n[a];
       centroid[a] += c[i][a] / 4;
     }
   }
-  len = sqrt (dot3 (normal, normal));
+  len = sqrt (tp_maths_dot3 (normal, normal));
   if (!(len > 0.0)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE, "tag %d: corners enclose no area", id);
     return FALSE;
@@ -220,18 +208,18 @@ check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
   {
     double e0[3], u[3], v[3], d, inplane[4][2];
     sub3 (c[1], c[0], e0);
-    d = dot3 (e0, normal);
+    d = tp_maths_dot3 (e0, normal);
     for (int a = 0; a < 3; a++)
       u[a] = e0[a] - d * normal[a];
-    d = sqrt (dot3 (u, u));
+    d = sqrt (tp_maths_dot3 (u, u));
     for (int a = 0; a < 3; a++)
       u[a] /= d;
-    cross3 (normal, u, v);
+    tp_maths_cross3 (normal, u, v);
     for (int i = 0; i < 4; i++) {
       double off[3];
       sub3 (c[i], centroid, off);
-      inplane[i][0] = dot3 (off, u);
-      inplane[i][1] = dot3 (off, v);
+      inplane[i][0] = tp_maths_dot3 (off, u);
+      inplane[i][1] = tp_maths_dot3 (off, v);
     }
     if (tp_maths_quad_is_convex ((const double (*)[2]) inplane, &concave_corner))
       concave_corner = -1;
@@ -240,10 +228,10 @@ check_quadrilateral (int id, const double c[4][3], double *size, GError **error)
   for (int i = 0; i < 4; i++) {
     double off[3];
     sub3 (c[i], centroid, off);
-    if (fabs (dot3 (off, normal)) > CORNERS_MAX_PLANE_DISTANCE * mean_edge) {
+    if (fabs (tp_maths_dot3 (off, normal)) > CORNERS_MAX_PLANE_DISTANCE * mean_edge) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
           "tag %d: corners are not planar (corner %d is %g off their plane)", id, i,
-          fabs (dot3 (off, normal)));
+          fabs (tp_maths_dot3 (off, normal)));
       return FALSE;
     }
     if (concave_corner == (i + 1) % 4) {

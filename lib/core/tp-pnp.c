@@ -201,13 +201,6 @@ solve_linear (double *A, double *b, int n)
   return TRUE;
 }
 
-static void
-cross3 (const double a[3], const double b[3], double out[3])
-{
-  out[0] = a[1] * b[2] - a[2] * b[1];
-  out[1] = a[2] * b[0] - a[0] * b[2];
-  out[2] = a[0] * b[1] - a[1] * b[0];
-}
 
 static double
 norm3 (const double a[3])
@@ -376,15 +369,6 @@ oi_error (const OiProblem *pb, const double R[9])
   return E;
 }
 
-static void
-mat3_mul (const double A[9], const double B[9], double out[9])
-{
-  double C[9];
-  for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++)
-      C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
-  memcpy (out, C, sizeof C);
-}
 
 /* One orthogonal-iteration update of @R: project the points on their rays, then the best
  * rotation onto those projections. Returns the largest change of an element of R. */
@@ -423,7 +407,7 @@ try_rotation_step (const OiProblem *pb, const double w[3], double R[9], double *
   double Rw[9], Rn[9], En;
 
   tp_rot_from_rvec (w, Rw);
-  mat3_mul (Rw, R, Rn);
+  tp_maths_mat3_mul (Rw, R, Rn);
   En = oi_error (pb, Rn);
   if (!(En < *E))
     return FALSE;
@@ -449,14 +433,14 @@ newton_step (const OiProblem *pb, double R[9], double *E)
 
   oi_translation (pb, R, t);
   for (int k = 0; k < 3; k++) {
-    mat3_mul (gen[k], R, GR[k]);
+    tp_maths_mat3_mul (gen[k], R, GR[k]);
     oi_translation (pb, GR[k], dt[k]);   /* dt/dw_k = T·vec([e_k]× R) */
   }
   for (int k = 0; k < 3; k++)
     for (int l = 0; l < 3; l++) {
       double a[9], b[9];
-      mat3_mul (gen[k], GR[l], a);
-      mat3_mul (gen[l], GR[k], b);
+      tp_maths_mat3_mul (gen[k], GR[l], a);
+      tp_maths_mat3_mul (gen[l], GR[k], b);
       for (int j = 0; j < 9; j++)
         SR[3 * k + l][j] = 0.5 * (a[j] + b[j]);
       oi_translation (pb, SR[3 * k + l], d2t[3 * k + l]);
@@ -552,7 +536,7 @@ plane_fit (const double *obj, int n, double c[3], double B[9])
     B[j] = evecs[3 * j + 2];
     B[3 + j] = evecs[3 * j + 1];
   }
-  cross3 (B, B + 3, B + 6);
+  tp_maths_cross3 (B, B + 3, B + 6);
   return evals[2] > 0 ? sqrt (MAX (evals[0], 0.0) / evals[2]) : 0.0;
 }
 
@@ -619,7 +603,7 @@ seed_homography (const double *obj, const double *rays, int n, const double c[3]
     r2[j] = lambda * h2[j];
     t[j] = lambda * H[3 * j + 2];
   }
-  cross3 (r1, r2, r3);
+  tp_maths_cross3 (r1, r2, r3);
   for (int j = 0; j < 3; j++) {
     Rp[3 * j] = r1[j];
     Rp[3 * j + 1] = r2[j];

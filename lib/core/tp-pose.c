@@ -37,15 +37,6 @@ tp_pose_identity (TpPose *p)
   *p = identity;
 }
 
-static void
-mat3_mul (const double A[9], const double B[9], double out[9])
-{
-  double C[9];
-  for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++)
-      C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
-  memcpy (out, C, sizeof C);
-}
 
 static void
 mat3_transpose (const double A[9], double out[9])
@@ -78,7 +69,7 @@ void
 tp_pose_compose (const TpPose *a, const TpPose *b, TpPose *out)
 {
   TpPose c;
-  mat3_mul (a->R, b->R, c.R);
+  tp_maths_mat3_mul (a->R, b->R, c.R);
   tp_pose_apply (a, b->t, c.t);
   *out = c;
 }
@@ -212,7 +203,7 @@ tp_rot_from_rvec (const double r[3], double R[9])
     a = sin (th) / th;
     b = 2.0 * sh * sh / th2;   /* (1 - cos θ)/θ² without cancellation */
   }
-  mat3_mul (K, K, K2);
+  tp_maths_mat3_mul (K, K, K2);
   for (int i = 0; i < 9; i++)
     R[i] = a * K[i] + b * K2[i] + (i % 4 == 0 ? 1.0 : 0.0);
 }
@@ -241,7 +232,7 @@ tp_rot_angle_between (const double Ra[9], const double Rb[9])
 {
   double RaT[9], D[9], q[4];
   mat3_transpose (Ra, RaT);
-  mat3_mul (RaT, Rb, D);
+  tp_maths_mat3_mul (RaT, Rb, D);
   tp_rot_to_quat (D, q);
   return 2.0 * atan2 (sqrt (q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), q[0]);
 }

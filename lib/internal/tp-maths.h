@@ -97,4 +97,33 @@ G_GNUC_INTERNAL double tp_maths_median (double *v, int n);
 /* TRUE when all 9 elements of @p->R and 3 of @p->t are finite (no check of orthonormality). */
 G_GNUC_INTERNAL gboolean tp_maths_pose_is_finite (const TpPose *p);
 
+/* ---- 3-vectors and row-major 3×3 matrices (inline: on the solvers' inner loops) ---- */
+
+/* @out = @A·@B; @out may alias either. */
+static inline void
+tp_maths_mat3_mul (const double A[9], const double B[9], double out[9])
+{
+  double C[9];
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++)
+      C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+  for (int i = 0; i < 9; i++)
+    out[i] = C[i];
+}
+
+/* @out = @a × @b; @out must not alias. */
+static inline void
+tp_maths_cross3 (const double a[3], const double b[3], double out[3])
+{
+  out[0] = a[1] * b[2] - a[2] * b[1];
+  out[1] = a[2] * b[0] - a[0] * b[2];
+  out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static inline double
+tp_maths_dot3 (const double a[3], const double b[3])
+{
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
 G_END_DECLS
