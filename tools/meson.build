@@ -19,9 +19,12 @@ tool_enabled = {
 tools = {}
 foreach t, extra : tool_deps
   if tool_enabled.get(t, true)
-    tools += { t : executable(t, [t + '.c', 'tagpose-tool.c'],
+    exe = executable(t, [t + '.c', 'tagpose-tool.c'],
       dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
-      install : true) }
+      install : true)
+    if not is_disabler(exe)
+      tools += { t : exe }
+    endif
   endif
 endforeach
 
