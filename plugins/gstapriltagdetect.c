@@ -632,7 +632,9 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
   g_object_class_install_property (gobject_class, PROP_QUAD_DECIMATE,
       g_param_spec_float ("quad-decimate", "Quad decimate",
           "Decimation factor of the quad search (faster, less range); corners are "
-          "still refined at full resolution", 1.0f, G_MAXFLOAT,
+          "still refined at full resolution. 1.5 or a whole number; the decimated frame must "
+          "be 4 .. 32767 px a side (other frames pass flagged as failed, with a warning)", 1.0f,
+          (gfloat) TP_DETECT_MAX_QUAD_DECIMATE,
           defaults.quad_decimate, flags));
   g_object_class_install_property (gobject_class, PROP_NTHREADS,
       g_param_spec_int ("nthreads", "Threads", "Detector worker threads",

@@ -499,8 +499,8 @@ test_bad_params (void **state)
     int field;
     double value;
   } bad[] = {
-    { 0, 0.5 }, { 1, 0 }, { 2, NAN }, { 3, -0.1 }, { 4, 4 }, { 4, -1 }, { 5, NAN }, { 6, -1 },
-    { 6, INFINITY },
+    { 0, 0.5 }, { 0, 2.5 }, { 0, 1.3 }, { 0, 257 }, { 0, 1e9 }, { 0, INFINITY }, { 1, 0 },
+    { 2, NAN }, { 3, -0.1 }, { 4, 4 }, { 4, -1 }, { 5, NAN }, { 6, -1 }, { 6, INFINITY },
   };
 
   for (guint i = 0; i < G_N_ELEMENTS (bad); i++) {
@@ -560,6 +560,39 @@ test_bad_image (void **state)
   assert_null (error);
   assert_int_equal (out->len, 0);
   tp_detector_free (det);
+
+  /* What libapriltag's quad search cannot take is refused before it sees it (it crashed at
+   * 16×16 px and quad-decimate 8, and aborted at a height of 65536 and quad-decimate 2); the
+   * sizes at the edges pass. */
+  const struct {
+    int w, h;
+    double qd;
+    gboolean ok;
+  } sizes[] = {
+    { 16, 16, 8, FALSE }, { 16, 16, 4, TRUE }, { 2448, 2048, 256, TRUE },
+    { 64, 65536, 2, FALSE }, { 64, 65535, 2, FALSE }, { 64, 65533, 2, TRUE },
+    { 64, 65536, 4, TRUE },
+    { 9, 49152, 1.5, FALSE }, { 9, 49151, 1.5, TRUE }, { 24, 24, 8, FALSE },
+    { 25, 25, 8, TRUE },
+  };
+  guint8 *tall = g_malloc0 (2448 * 2048);   /* the largest frame below (5 MB) */
+  for (guint i = 0; i < G_N_ELEMENTS (sizes); i++) {
+    tp_detector_params_init (&p);
+    p.quad_decimate = sizes[i].qd;
+    det = tp_detector_new (&p, &error);
+    assert_non_null (det);
+    if (tp_detector_detect (det, tall, sizes[i].w, sizes[i].h, sizes[i].w, out, NULL, &error)
+        != sizes[i].ok)
+      fail_msg ("%d×%d at quad-decimate %g: expected %s (%s)", sizes[i].w, sizes[i].h,
+          sizes[i].qd, sizes[i].ok ? "detection" : "refusal", error ? error->message : "");
+    if (!sizes[i].ok) {
+      assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
+      assert_non_null (strstr (error->message, "quad-decimate"));
+      g_clear_error (&error);
+    }
+    tp_detector_free (det);
+  }
+  g_free (tall);
   tp_detector_free (NULL);
   g_array_free (out, TRUE);
 }

@@ -8,6 +8,8 @@
 
 #include <math.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <gst/gst.h>
 #include <gst/video/video.h>
 #include <gst/check/gstharness.h>
@@ -520,6 +522,47 @@ test_camera_bad_file (void **state)
   gst_element_set_state (pipe, GST_STATE_NULL);
   gst_object_unref (bus);
   gst_object_unref (pipe);
+}
+
+/* In a child before exec: a pending alarm survives exec and kills a hung pipeline. */
+static void
+child_hang_guard (gpointer data)
+{
+  alarm (TP_TEST_HANG_GUARD_S);
+}
+
+/* Frames libapriltag cannot take (it crashed on 16×16 px at quad-decimate 8 and aborted on a
+ * height of 65536 at quad-decimate 2) pass flagged, with one warning naming the reason, and
+ * gst-launch-1.0 ends normally: run in a child process, so that a crash fails this test only. */
+static void
+test_frames_libapriltag_cannot_take (void **state)
+{
+  const char *const pipelines[] = {
+    "videotestsrc num-buffers=2 ! video/x-raw,format=GRAY8,width=16,height=16 "
+        "! apriltagdetect quad-decimate=8 ! fakesink",
+    "videotestsrc num-buffers=2 ! video/x-raw,format=GRAY8,width=16,height=65536 "
+        "! apriltagdetect ! fakesink",
+  };
+
+  for (guint i = 0; i < G_N_ELEMENTS (pipelines); i++) {
+    char *command = g_strdup_printf ("gst-launch-1.0 -f %s", pipelines[i]);
+    char **argv = NULL, *out = NULL, *err = NULL;
+    GError *error = NULL;
+    int status = -1;
+
+    assert_true (g_shell_parse_argv (command, NULL, &argv, &error));
+    if (!g_spawn_sync (NULL, argv, NULL, G_SPAWN_SEARCH_PATH, child_hang_guard, NULL, &out,
+            &err, &status, &error))
+      fail_msg ("cannot run gst-launch-1.0: %s", error->message);
+    if (!WIFEXITED (status) || WEXITSTATUS (status) != 0)
+      fail_msg ("'%s' ended with wait status 0x%x:\n%s%s", command, status, out, err);
+    if (strstr (out, "quad search") == NULL && strstr (err, "quad search") == NULL)
+      fail_msg ("'%s' gave no warning about the quad search:\n%s%s", command, out, err);
+    g_strfreev (argv);
+    g_free (command);
+    g_free (out);
+    g_free (err);
+  }
 }
 
 /* The camera file is read at start: a new path while playing is refused with a warning naming
@@ -1087,6 +1130,7 @@ main (void)
     cmocka_unit_test (test_detector_error),
     cmocka_unit_test (test_camera_lens_model),
     cmocka_unit_test (test_camera_bad_file),
+    cmocka_unit_test (test_frames_libapriltag_cannot_take),
     cmocka_unit_test (test_camera_fixed_while_running),
     cmocka_unit_test (test_gray16_bit_depths),
     cmocka_unit_test (test_gray16_explicit_mismatch),

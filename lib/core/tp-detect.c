@@ -78,9 +78,17 @@ check_params (const TpDetectorParams *p, const TpFamily **entry, GError **error)
     g_free (known);
     return FALSE;
   }
-  if (!(p->quad_decimate >= 1.0)) {
+  if (!(p->quad_decimate >= 1.0 && p->quad_decimate <= TP_DETECT_MAX_QUAD_DECIMATE)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "quad-decimate: %g is not >= 1", p->quad_decimate);
+        "quad-decimate: %g is not in 1 .. %g", p->quad_decimate, TP_DETECT_MAX_QUAD_DECIMATE);
+    return FALSE;
+  }
+  /* libapriltag decimates by the whole part but scales the corners back by the value itself. */
+  if (p->quad_decimate != 1.5 && p->quad_decimate != floor (p->quad_decimate)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "quad-decimate: %g is neither 1.5 nor a whole number (libapriltag would decimate by "
+        "%d but scale the corners by %g)", p->quad_decimate, (int) p->quad_decimate,
+        p->quad_decimate);
     return FALSE;
   }
   if (p->nthreads < 1) {
@@ -309,6 +317,48 @@ refine_detection (const TpDetector *det, const guint8 *data, int width, int heig
 
 /* apriltag_detector_detect() is not reentrant for one detector (shared worker pool, timing
  * profile, and here the scratch copy): callers serialise per TpDetector. */
+/* The size of the image libapriltag's quad search works on: @width × @height decimated as
+ * image_u8_decimate() does (1.5 is a special case there; other factors are truncated). */
+static void
+quad_image_size (float quad_decimate, int width, int height, int *w, int *h)
+{
+  if (quad_decimate == 1.5f) {
+    *w = width / 3 * 2;
+    *h = height / 3 * 2;
+  } else if (quad_decimate > 1) {
+    int factor = (int) quad_decimate;
+    *w = 1 + (width - 1) / factor;
+    *h = 1 + (height - 1) / factor;
+  } else {
+    *w = width;
+    *h = height;
+  }
+}
+
+/* Refuses a frame whose quad-search image libapriltag cannot take (it would crash or abort). */
+static gboolean
+check_quad_image (float quad_decimate, int width, int height, GError **error)
+{
+  int w, h;
+
+  quad_image_size (quad_decimate, width, height, &w, &h);
+  if (w < TP_DETECT_MIN_QUAD_IMAGE || h < TP_DETECT_MIN_QUAD_IMAGE) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "detect: a %d×%d px frame at quad-decimate %g leaves %d×%d px for the quad search, "
+        "under the %d×%d libapriltag needs: lower quad-decimate", width, height,
+        quad_decimate, w, h, TP_DETECT_MIN_QUAD_IMAGE, TP_DETECT_MIN_QUAD_IMAGE);
+    return FALSE;
+  }
+  if (w >= TP_DETECT_MAX_QUAD_IMAGE || h >= TP_DETECT_MAX_QUAD_IMAGE) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "detect: a %d×%d px frame at quad-decimate %g leaves %d×%d px for the quad search; "
+        "libapriltag takes under %d px a side: raise quad-decimate or crop the frame", width,
+        height, quad_decimate, w, h, TP_DETECT_MAX_QUAD_IMAGE);
+    return FALSE;
+  }
+  return TRUE;
+}
+
 gboolean
 tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
     int stride, GArray *out, int *n_border_dropped, GError **error)
@@ -338,6 +388,8 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
         "detect: stride %d is smaller than the width %d", stride, width);
     return FALSE;
   }
+  if (!check_quad_image (det->td->quad_decimate, width, height, error))
+    return FALSE;
 
   if (filters_in_place (det->td)) {
     gsize size = (gsize) stride * (height - 1) + width;

@@ -14,12 +14,22 @@
 #include <glib.h>
 #include <tagpose/tp-camera.h>
 
+/* The largest quad decimation (libapriltag casts it to int). */
+#define TP_DETECT_MAX_QUAD_DECIMATE 256.0
+/* The image libapriltag's quad search sees (the frame after decimation) must be at least this
+ * (one 4 px threshold tile) and under TP_DETECT_MAX_QUAD_IMAGE px a side: smaller images crash
+ * its thresholding, larger ones overflow its 16-bit fixed-point coordinates
+ * (apriltag_quad_thresh.c asserts h < 32768). */
+#define TP_DETECT_MIN_QUAD_IMAGE 4
+#define TP_DETECT_MAX_QUAD_IMAGE 32768
+
 G_BEGIN_DECLS
 
 /* Detector settings. Plain value type; @family points to a static or caller-owned string. */
 typedef struct {
   const char *family;        /* libapriltag family name, e.g. "tag36h11" */
-  double quad_decimate;      /* QD: decimation of the quad search, >= 1 */
+  double quad_decimate;      /* QD: decimation of the quad search: 1.5 or a whole number in
+                              * 1 .. TP_DETECT_MAX_QUAD_DECIMATE */
   int nthreads;              /* NT: worker threads, >= 1 */
   double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
   gboolean refine_edges;     /* snap quad edges to strong gradients */
