@@ -171,6 +171,8 @@ main (int argc, char **argv)
   g_option_context_add_group (ctx, gst_init_get_option_group ());
   if (!g_option_context_parse (ctx, &argc, &argv, &error)) {
     g_printerr ("tagpose-bench: %s\n", error->message);
+    g_error_free (error);
+    g_option_context_free (ctx);
     return 2;
   }
   g_option_context_free (ctx);
@@ -201,7 +203,9 @@ main (int argc, char **argv)
   tp_render_params_init (&rp);
   rp.noise_sigma = 2.0;
   GRand *rng = g_rand_new_with_seed (seed);
-  const double home_z = cam.K[0] * 13.03 / cam.width;
+  /* The paper's home, scaled to this camera's field of view (73.173 mm for the paper's). */
+  const double home_z = TP_H811_HOME_DISTANCE_MM * (cam.K[0] / cam.width)
+      / (TP_H811_FX_PX / TP_H811_RES_X);
   guint8 **frames = g_new (guint8 *, n_frames);
   g_print ("rendering %d frames %dx%d ...\n", n_frames, cam.width, cam.height);
   for (int i = 0; i < n_frames; i++) {
