@@ -531,9 +531,53 @@ child_hang_guard (gpointer data)
   alarm (TP_TEST_HANG_GUARD_S);
 }
 
+/* The child's side of test_frames_libapriltag_cannot_take (this binary run with
+ * --run-pipeline DESCRIPTION, so that sanitizer builds instrument it too): plays the pipeline
+ * to its end and prints each warning; exits 0 at EOS, 1 on an error. */
+static int
+run_pipeline_child (const char *description)
+{
+  GError *error = NULL;
+  GstElement *pipe = gst_parse_launch (description, &error);
+  GstBus *bus;
+  int status = -1;
+
+  if (pipe == NULL) {
+    g_print ("cannot parse: %s\n", error->message);
+    return 1;
+  }
+  bus = gst_element_get_bus (pipe);
+  gst_element_set_state (pipe, GST_STATE_PLAYING);
+  while (status < 0) {
+    GstMessage *msg = gst_bus_timed_pop_filtered (bus, GST_CLOCK_TIME_NONE,
+        GST_MESSAGE_EOS | GST_MESSAGE_ERROR | GST_MESSAGE_WARNING);
+    gchar *debug = NULL;
+
+    if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_EOS) {
+      status = 0;
+    } else {
+      if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR)
+        gst_message_parse_error (msg, &error, &debug);
+      else
+        gst_message_parse_warning (msg, &error, &debug);
+      g_print ("%s: %s (%s)\n", GST_MESSAGE_TYPE_NAME (msg), error->message, debug);
+      if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR)
+        status = 1;
+      g_clear_error (&error);
+      g_free (debug);
+    }
+    gst_message_unref (msg);
+  }
+  gst_element_set_state (pipe, GST_STATE_NULL);
+  gst_object_unref (bus);
+  gst_object_unref (pipe);
+  return status;
+}
+
 /* Frames libapriltag cannot take (it crashed on 16×16 px at quad-decimate 8 and aborted on a
  * height of 65536 at quad-decimate 2) pass flagged, with one warning naming the reason, and
- * gst-launch-1.0 ends normally: run in a child process, so that a crash fails this test only. */
+ * the pipeline ends normally: each runs in a child process, so that a crash fails this test
+ * only. */
 static void
 test_frames_libapriltag_cannot_take (void **state)
 {
@@ -545,21 +589,22 @@ test_frames_libapriltag_cannot_take (void **state)
   };
 
   for (guint i = 0; i < G_N_ELEMENTS (pipelines); i++) {
-    char *command = g_strdup_printf ("gst-launch-1.0 -f %s", pipelines[i]);
-    char **argv = NULL, *out = NULL, *err = NULL;
+    char *self = g_file_read_link ("/proc/self/exe", NULL);
+    char *argv[] = { self, (char *) "--run-pipeline", (char *) pipelines[i], NULL };
+    char *out = NULL, *err = NULL;
     GError *error = NULL;
     int status = -1;
 
-    assert_true (g_shell_parse_argv (command, NULL, &argv, &error));
-    if (!g_spawn_sync (NULL, argv, NULL, G_SPAWN_SEARCH_PATH, child_hang_guard, NULL, &out,
-            &err, &status, &error))
-      fail_msg ("cannot run gst-launch-1.0: %s", error->message);
+    assert_non_null (self);
+    if (!g_spawn_sync (NULL, argv, NULL, G_SPAWN_DEFAULT, child_hang_guard, NULL, &out, &err,
+            &status, &error))
+      fail_msg ("cannot run %s: %s", self, error->message);
     if (!WIFEXITED (status) || WEXITSTATUS (status) != 0)
-      fail_msg ("'%s' ended with wait status 0x%x:\n%s%s", command, status, out, err);
-    if (strstr (out, "quad search") == NULL && strstr (err, "quad search") == NULL)
-      fail_msg ("'%s' gave no warning about the quad search:\n%s%s", command, out, err);
-    g_strfreev (argv);
-    g_free (command);
+      fail_msg ("'%s' ended with wait status 0x%x:\n%s%s", pipelines[i], status, out, err);
+    if (strstr (out, "warning: AprilTag detection failed") == NULL
+        || strstr (out, "quad search") == NULL)
+      fail_msg ("'%s' gave no warning about the quad search:\n%s%s", pipelines[i], out, err);
+    g_free (self);
     g_free (out);
     g_free (err);
   }
@@ -1116,8 +1161,12 @@ test_conversion_size_change (void **state)
 }
 
 int
-main (void)
+main (int argc, char **argv)
 {
+  if (argc == 3 && strcmp (argv[1], "--run-pipeline") == 0) {
+    gst_init (NULL, NULL);
+    return run_pipeline_child (argv[2]);
+  }
   const struct CMUnitTest tests[] = {
     cmocka_unit_test (test_formats),
     cmocka_unit_test (test_default_settings),
