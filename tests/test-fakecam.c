@@ -751,19 +751,23 @@ camera_register (ArvCamera *camera, guint64 address)
   return value;
 }
 
-#define REG_ACQUISITION 0x124        /* 1 while acquiring (data/tagpose-fakecam.xml) */
 #define REG_TRIGGER_SOFTWARE 0x30c   /* 1 from TriggerSoftware until the camera takes it */
 #define REG_FRAMES_SENT 0x400        /* TagposeFramesSent: frames sent this acquisition */
 
-/* TriggerMode=On through aravissrc's features: one frame per TriggerSoftware, none in
- * between, and each frame sent because of its trigger. All of it is what the camera reports,
- * so no step waits on a clock and a slow machine can delay the test but not fail it: its count
- * of the frames sent equals the triggers given when each frame arrives and before the next
- * trigger, and its TriggerSoftware register is back at 0 when the frame arrives (the camera
- * clears it when it takes the trigger, just before it sends; a free-running camera never
- * does). framerate=1/60 in the caps sets aravissrc's frame timeout to three periods (3 min);
- * AcquisitionFrameRate=120 in the features (applied after the caps) makes a camera that sends
- * untriggered frames send them often. */
+/* A software-triggered camera: one frame per TriggerSoftware, none in between, each sent
+ * because of its trigger. All of it is what the camera reports, so no step waits on a clock
+ * and a slow machine can delay the test but not fail it: its count of the frames sent equals
+ * the triggers given (after those it sent free running) when each frame arrives and before the
+ * next trigger, and its TriggerSoftware register is back at 0 when the frame arrives (the
+ * camera clears it when it takes the trigger, just before it sends; free running, it never
+ * does).
+ *
+ * aravissrc 0.8.26 holds its object lock while it waits for a frame, and the state change to
+ * PLAYING posts aravissrc's state-changed message, which takes that lock: a camera that waits
+ * for a trigger from the start would hold set_state() until aravissrc gives up. So the camera
+ * starts free running at 10 fps (AcquisitionFrameRate in the features, applied after the
+ * caps) and is switched to its trigger once frames flow. framerate=1/60 in the caps sets
+ * aravissrc's frame timeout to three periods (3 min). */
 static void
 test_software_trigger (void **state)
 {
@@ -772,33 +776,36 @@ test_software_trigger (void **state)
   GError *error = NULL;
   ArvCamera *camera;
   Grabbed *g = &f->grab;
-  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
+  guint free_running;
   char *out;
 
   skip_without_netns ();
   fakecam_start (&f->fc, args);
-  start_grabbing (f,
-      "features=\"AcquisitionFrameRate=120 TriggerMode=On TriggerSource=Software\"",
+  start_grabbing (f, "features=\"AcquisitionFrameRate=10\"",
       "video/x-raw,format=GRAY8,width=256,height=256,framerate=1/60");
   g_object_get (f->src, "camera", &f->triggered, NULL);
   camera = f->triggered;
   assert_non_null (camera);
-  /* Until aravissrc has started the acquisition: a trigger before it would be lost. */
-  while (camera_register (camera, REG_ACQUISITION) == 0) {
-    if (g_get_monotonic_time () > deadline)
-      fail_msg ("aravissrc did not start the acquisition in %d s", HANG_GUARD_S);
-    g_usleep (20000);
-  }
+  if (!wait_frames (g, 1))
+    fail_msg ("no free-running frame in %d s", HANG_GUARD_S);
+
+  /* From here the camera sends only on a trigger; the frames it sent before all arrive. */
+  arv_device_set_features_from_string (arv_camera_get_device (camera),
+      "TriggerMode=On TriggerSource=Software", &error);
+  g_assert_no_error (error);
+  free_running = camera_register (camera, REG_FRAMES_SENT);
+  if (!wait_frames (g, free_running))
+    fail_msg ("%u free-running frames sent, %u arrived", free_running, n_grabbed (g));
 
   for (guint n = 1; n <= 3; n++) {
-    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), n - 1);
-    assert_int_equal (n_grabbed (g), n - 1);
+    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), free_running + n - 1);
+    assert_int_equal (n_grabbed (g), free_running + n - 1);
     arv_camera_software_trigger (camera, &error);
     g_assert_no_error (error);
-    if (!wait_frames (g, n))
-      fail_msg ("no frame %u in %d s after its trigger", n, HANG_GUARD_S);
+    if (!wait_frames (g, free_running + n))
+      fail_msg ("no frame in %d s after trigger %u", HANG_GUARD_S, n);
     assert_int_equal (camera_register (camera, REG_TRIGGER_SOFTWARE), 0);
-    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), n);
+    assert_int_equal (camera_register (camera, REG_FRAMES_SENT), free_running + n);
   }
   stop_pipeline (f);
   out = fakecam_stop (&f->fc);
