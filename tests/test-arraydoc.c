@@ -841,8 +841,13 @@ test_bad_input (void **state)
   assert_layout_fails (empty, &options, TAGPOSE_ERROR_NOT_FOUND, "tag99h1");
   tp_lut_free (empty);
 
-  /* tag16h5 has 30 codes. */
-  bad = grid ("tag16h5", 6, 6, 2.0, 1.0, 0);
+  /* tag16h5 has 30 codes: tp_lut_new_grid refuses a 6×6 grid, a hand-built TpLut can hold
+   * one. */
+  assert_null (tp_lut_new_grid ("tag16h5", "mm", 6, 6, 2.0, 1.0, 0, &error));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
+  g_clear_error (&error);
+  bad = grid ("tag16h5", 5, 6, 2.0, 1.0, 0);
+  g_array_index (bad->tags, TpLutTag, 29).id = 30;
   assert_layout_fails (bad, &options, TAGPOSE_ERROR_INVALID_ARG, "30 is not in family tag16h5");
   tp_lut_free (bad);
 

@@ -273,6 +273,7 @@ test_save_load_round_trip (void **state)
 
       init_distorted (&cam, n_dists[s]);
       cam.K[0] = 13742.116123456789;   /* all 17 digits must survive */
+      cam.K[4] = 13742.116123456787;
       cam.K[5] = 1 / 3.0;
       assert_true (tp_camera_save (&cam, path, &error));
       assert_null (error);
@@ -370,65 +371,117 @@ test_load_errors (void **state)
 {
   static const struct {
     const char *name;
+    int line;              /* the line the error names, 0 for none */
     const char *text;
-    const char *message;   /* expected after "PATH: " */
+    const char *message;   /* expected after "PATH:LINE: " or "PATH: " */
   } cases[] = {
-    { "no-k.yml", YAML_HEAD D_OK SIZE_OK, "missing camera_matrix" },
-    { "k-2x3.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 2\n"
+    { "no-k.yml", 0, YAML_HEAD D_OK SIZE_OK, "missing camera_matrix" },
+    { "k-2x3.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 2\n"
       "  cols: 3\n  dt: d\n  data: [ 1000., 0., 640., 0., 1000., 480. ]\n",
       "camera_matrix must be 3x3" },
-    { "k-scalar.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: 1000\n", "camera_matrix is not a matrix" },
-    { "k-short.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
+    { "k-scalar.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: 1000\n", "camera_matrix is not a matrix" },
+    { "k-short.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
       "  cols: 3\n  dt: d\n  data: [ 1000., 0., 640. ]\n", "camera_matrix is not a matrix" },
-    { "k-skew.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
+    { "k-skew.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
       "  cols: 3\n  dt: d\n  data: [ 1000., 0.5, 640., 0., 1000., 480., 0., 0., 1. ]\n",
       "camera_matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew)" },
-    { "k-fx0.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
+    { "k-fx0.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
       "  cols: 3\n  dt: d\n  data: [ 0., 0., 640., 0., 1000., 480., 0., 0., 1. ]\n",
       "camera_matrix fx and fy must be positive" },
-    { "k-fyneg.yml", YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
+    { "k-fyneg.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
       "  cols: 3\n  dt: d\n  data: [ 1000., 0., 640., 0., -1000., 480., 0., 0., 1. ]\n",
       "camera_matrix fx and fy must be positive" },
-    { "no-d.yml", YAML_HEAD K_OK SIZE_OK, "missing distortion_coefficients" },
-    { "d-seq.yml", YAML_HEAD K_OK SIZE_OK "distortion_coefficients: [ 0, 0, 0, 0, 0 ]\n",
+    { "no-d.yml", 0, YAML_HEAD K_OK SIZE_OK, "missing distortion_coefficients" },
+    { "d-seq.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: [ 0, 0, 0, 0, 0 ]\n",
       "distortion_coefficients is not a matrix" },
-    { "d-2ch.yml", YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n"
+    { "d-2ch.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n"
       "  rows: 1\n  cols: 2\n  dt: \"2d\"\n  data: [ 0., 0., 0., 0. ]\n",
       "distortion_coefficients is not a matrix" },
-    { "d-3.yml", YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n"
+    { "d-3.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n"
       "  cols: 3\n  dt: d\n  data: [ 0., 0., 0. ]\n",
       "distortion_coefficients must be 1xN or Nx1 with N = 0, 4, 5, 8, 12 or 14 (got 1x3)" },
-    { "d-2x4.yml", YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 2\n"
+    { "d-2x4.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 2\n"
       "  cols: 4\n  dt: d\n  data: [ 0., 0., 0., 0., 0., 0., 0., 0. ]\n",
       "distortion_coefficients must be 1xN or Nx1 with N = 0, 4, 5, 8, 12 or 14 (got 2x4)" },
-    { "no-w.yml", YAML_HEAD K_OK D_OK "image_height: 960\n", "missing image_width" },
-    { "no-h.yml", YAML_HEAD K_OK D_OK "image_width: 1280\n", "missing image_height" },
-    { "w0.yml", YAML_HEAD K_OK D_OK "image_width: 0\nimage_height: 960\n",
+    { "no-w.yml", 0, YAML_HEAD K_OK D_OK "image_height: 960\n", "missing image_width" },
+    { "no-h.yml", 0, YAML_HEAD K_OK D_OK "image_width: 1280\n", "missing image_height" },
+    { "w0.yml", 13, YAML_HEAD K_OK D_OK "image_width: 0\nimage_height: 960\n",
       "image_width must be a positive integer" },
-    { "wneg.yml", YAML_HEAD K_OK D_OK "image_width: -1280\nimage_height: 960\n",
+    { "wneg.yml", 13, YAML_HEAD K_OK D_OK "image_width: -1280\nimage_height: 960\n",
       "image_width must be a positive integer" },
-    { "wreal.yml", YAML_HEAD K_OK D_OK "image_width: 1280.5\nimage_height: 960\n",
+    { "wreal.yml", 13, YAML_HEAD K_OK D_OK "image_width: 1280.5\nimage_height: 960\n",
       "image_width must be a positive integer" },
-    { "hstr.yml", YAML_HEAD K_OK D_OK "image_width: 1280\nimage_height: tall\n",
+    { "hstr.yml", 14, YAML_HEAD K_OK D_OK "image_width: 1280\nimage_height: tall\n",
       "image_height must be a positive integer" },
-    { "empty.yml", "", "empty file" },
-    { "garbage.yml", "this is : not [ yaml {\n", "not an OpenCV calibration file" },
-    { "no-header.yml", K_OK D_OK SIZE_OK, "not an OpenCV calibration file" },
-    { "binary.yml", "\x7f\x45\x4c\x46\x02\x01\x01\xff\xfe\n", "not an OpenCV calibration file" },
-    { "cut.json", "{ \"image_width\": 1280,\n", "not an OpenCV calibration file" },
-    { "cut.xml", "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>12</imag",
+    { "empty.yml", 0, "", "empty file" },
+    { "garbage.yml", 0, "this is : not [ yaml {\n", "not an OpenCV calibration file" },
+    { "no-header.yml", 0, K_OK D_OK SIZE_OK, "not an OpenCV calibration file" },
+    { "binary.yml", 0, "\x7f\x45\x4c\x46\x02\x01\x01\xff\xfe\n", "not an OpenCV calibration file" },
+    { "cut.json", 0, "{ \"image_width\": 1280,\n", "not an OpenCV calibration file" },
+    { "cut.xml", 0, "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>12</imag",
       "not an OpenCV calibration file" },
-    { "list.yml", YAML_HEAD "- 1\n- 2\n", "not an OpenCV calibration file" },
+    { "list.yml", 0, YAML_HEAD "- 1\n- 2\n", "not an OpenCV calibration file" },
+    /* The file cut at a NUL byte used to load as what came before it. */
+    { "nul.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n",
+      "NUL byte at column 12: not a text file" },
+    /* Values no real camera has. */
+    { "w-huge.yml", 13, YAML_HEAD K_OK D_OK "image_width: 70000\nimage_height: 960\n",
+      "image_width 70000 px is more than any sensor has (at most 65536)" },
+    { "h-huge.yml", 14, YAML_HEAD K_OK D_OK "image_width: 1280\nimage_height: 65537\n",
+      "image_height 65537 px is more than any sensor has (at most 65536)" },
+    { "fx-tiny.yml", 3, YAML_HEAD "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+      "  data: [ 0.5, 0., 640., 0., 0.5, 480., 0., 0., 1. ]\n" D_OK SIZE_OK,
+      "camera_matrix fx = 0.5 px is outside 1 .. 1e+07 px" },
+    { "fy-huge.yml", 3, YAML_HEAD "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+      "  data: [ 2e7, 0., 640., 0., 2e7, 480., 0., 0., 1. ]\n" D_OK SIZE_OK,
+      "camera_matrix fx = 2e+07 px is outside 1 .. 1e+07 px" },
+    { "aspect.yml", 3, YAML_HEAD "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+      "  data: [ 1000., 0., 640., 0., 4100., 480., 0., 0., 1. ]\n" D_OK SIZE_OK,
+      "camera_matrix fx = 1000 and fy = 4100 px differ by more than a factor 4" },
+    { "cx-typo.yml", 3, YAML_HEAD "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+      "  data: [ 13742.116, 0., 12240., 0., 13742.116, 1024., 0., 0., 1. ]\n" D_OK
+      "image_width: 2448\nimage_height: 2048\n",
+      "camera_matrix principal point (12240, 1024) px is more than an image away from the "
+      "2448x2048 image" },
+    { "cy-neg.yml", 3, YAML_HEAD "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+      "  data: [ 1000., 0., 640., 0., 1000., -961., 0., 0., 1. ]\n" D_OK SIZE_OK,
+      "camera_matrix principal point (640, -961) px is more than an image away" },
+    { "k1-huge.yml", 8, YAML_HEAD K_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n"
+      "  cols: 4\n  dt: d\n  data: [ -0.1, 0.01, 2e6, 0. ]\n" SIZE_OK,
+      "distortion_coefficients p1 = 2e+06 is beyond ±1e+06" },
+    { "tilt.json", 2, "{ \"image_width\": 1280, \"image_height\": 960,\n"
+      "  \"distortion_coefficients\": { \"type_id\": \"opencv-matrix\", \"rows\": 1, \"cols\": 14,"
+      " \"dt\": \"d\", \"data\": [ 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.1, -0.8 ] },\n"
+      "  \"camera_matrix\": { \"type_id\": \"opencv-matrix\", \"rows\": 3, \"cols\": 3, \"dt\": \"d\",\n"
+      "    \"data\": [ 1000, 0, 640, 0, 1000, 480, 0, 0, 1 ] } }\n",
+      "distortion_coefficients tau_y = -0.8 is beyond ±0.785398 rad (45 degrees)" },
+    { "w-huge.xml", 2, "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>100000</image_width>"
+      "<image_height>960</image_height>\n<camera_matrix type_id=\"opencv-matrix\"><rows>3</rows>"
+      "<cols>3</cols><dt>d</dt><data>1000 0 640 0 1000 480 0 0 1</data></camera_matrix>\n"
+      "<distortion_coefficients type_id=\"opencv-matrix\"><rows>1</rows><cols>4</cols><dt>d</dt>"
+      "<data>0 0 0 0</data></distortion_coefficients></opencv_storage>\n",
+      "image_width 100000 px is more than any sensor has" },
   };
   char *dir = tp_test_tmpdir ();
 
   for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
     char *path = g_build_filename (dir, cases[i].name, NULL);
-    char *expected = g_strdup_printf ("%s: %s", path, cases[i].message);
+    char *expected = cases[i].line > 0
+        ? g_strdup_printf ("%s:%d: %s", path, cases[i].line, cases[i].message)
+        : g_strdup_printf ("%s: %s", path, cases[i].message);
+    /* "nul.yml" gets a NUL byte at column 12 of its last line, the file keeps its length */
+    gsize length = strlen (cases[i].text);
     GError *error = NULL;
     TpCamera cam, before;
 
-    assert_true (g_file_set_contents (path, cases[i].text, -1, NULL));
+    if (strcmp (cases[i].name, "nul.yml") == 0) {
+      char *text = g_strdup (cases[i].text);
+      char *cut = strstr (text, "distortion_coefficients") + 11;
+      *cut = '\0';
+      assert_true (g_file_set_contents (path, text, (gssize) length, NULL));
+      g_free (text);
+    } else
+      assert_true (g_file_set_contents (path, cases[i].text, -1, NULL));
     memset (&cam, 0x5a, sizeof (cam));
     before = cam;
     if (tp_camera_load (path, &cam, &error))

@@ -158,6 +158,9 @@ test_grid_errors (void **state)
     { "tag36h11", "mm", 2, 2, 2.4, 1.3, G_MAXINT - 2 },
     { "tag36h12", "mm", 9, 9, 2.4, 1.3, 0 },
     { "tag36h11", "cm", 9, 9, 2.4, 1.3, 0 },
+    { "tag16h5", "mm", 6, 6, 2.4, 1.3, 0 },        /* ids up to 35, the family has 30 */
+    { "tag36h11", "mm", 1, 2, 2.4, 1.3, 586 },
+    { "tag36h11", "m", 3, 3, 5, 3, 0 },            /* corners at ±10.5 m */
   };
   for (guint i = 0; i < G_N_ELEMENTS (bad); i++) {
     GError *error = NULL;
@@ -664,6 +667,31 @@ test_load_errors (void **state)
     { HEAD "corners 1 0 0 0 1 0 0 2 0 0 3 0 0\n", 4, "tag 1: corners enclose no area" },
     { HEAD "corners 1 -2 1 0 2 1 0 2 -1 0 -2 -1 0\n", 4, "tag 1: corners are not a square" },
     { HEAD "corners 2 -1 1 0 1 1 0 -1 -1 0 1.5 -1 0\n", 4, "tag 2: corners do not form a convex" },
+    /* Values no real array has. */
+    { HEAD "tag 587 2.4 0 0 0 0 0 0\n", 4, "tag id 587 is not in family tag36h11 (ids 0..586)" },
+    { "tagpose-lut 1\nfamily tag16h5\nunit mm\ntag 30 2.4 0 0 0 0 0 0\n", 4,
+      "tag id 30 is not in family tag16h5 (ids 0..29)" },
+    { HEAD "tag 1 2.4 10000.1 0 0 0 0 0\n", 4, "tag 1: centre x = 10000.1 mm is beyond ±10000 mm "
+      "(10 m): no array is that large" },
+    { "tagpose-lut 1\nfamily tag36h11\nunit m\ntag 1 0.0024 0 -10.5 0 0 0 0\n", 4,
+      "tag 1: centre y = -10.5 m is beyond ±10 m (10 m)" },
+    { HEAD "tag 1 2.4 0 0 9999.5 90 0 0\n", 4, "tag 1: corner z = 10000.7 mm is beyond ±10000 mm" },
+    { HEAD "corners 1 -1 1 0 1 1 0 1 -1 0 -1 -1 -20000\n", 4, "tag 1: corner z = -20000 mm is "
+      "beyond ±10000 mm" },
+    { HEAD "corners 1 -1 1 2e4 1 1 2e4 1 -1 2e4 -1 -1 2e4\n", 4, "tag 1: corner z = 20000 mm is "
+      "beyond ±10000 mm" },
+    { HEAD "tag 1 0.0009 0 0 0 0 0 0\n", 4, "tag 1: size 0.0009 mm is outside 0.001 .. 10000 mm" },
+    { "tagpose-lut 1\nfamily tag36h11\nunit um\ntag 1 0.5 0 0 0 0 0 0\n", 4,
+      "tag 1: size 0.5 um is outside 0.001 .. 10000 mm" },
+    { HEAD "tag 1 10001 0 0 0 0 0 0\n", 4, "tag 1: size 10001 mm is outside 0.001 .. 10000 mm" },
+    { HEAD "corners 1 -1e-4 1e-4 0 1e-4 1e-4 0 1e-4 -1e-4 0 -1e-4 -1e-4 0\n", 4,
+      "tag 1: size 0.0002 mm is outside" },
+    { HEAD "tag 1 2.4 0 0 0 0 0 0 1e-7\n", 4, "tag 1: weight 1e-07 is outside 1e-06 .. 1e+06" },
+    { HEAD "tag 1 2.4 0 0 0 0 0 0 2e6\n", 4, "tag 1: weight 2e+06 is outside 1e-06 .. 1e+06" },
+    { HEAD "tag 1 2.4 0 0 0 360.5 0 0\n", 4, "tag 1: RX = 360.5 is beyond ±360 degrees" },
+    { HEAD "tag 1 2.4 0 0 0 0 -400 0\n", 4, "tag 1: RY = -400 is beyond ±360 degrees" },
+    { HEAD "tag 1 2.4 0 0 0 0 0 1e308\n", 4, "tag 1: RZ = 1e+308 is beyond ±360 degrees" },
+    { "tagpose-lut 1\nname Bench \xff\xfe array\n", 2, "the name is not UTF-8 text" },
   };
   char *dir = tp_test_tmpdir ();
 
@@ -686,6 +714,93 @@ test_load_errors (void **state)
   }
   tp_test_rmtree (dir);
   g_free (dir);
+}
+
+/* A NUL byte used to end the parse silently: the tags after it were dropped without an error
+ * (the issue's reproducer cut data/h811.lut to 23 of its 81 tags). */
+static void
+test_load_nul_byte (void **state)
+{
+  char *h811 = tp_test_data_path ("h811.lut"), *contents, *dir = tp_test_tmpdir ();
+  gsize length;
+  static const struct {
+    int line, column;
+  } at[] = { { 30, 5 }, { 1, 1 }, { 89, 1 } };
+
+  assert_true (g_file_get_contents (h811, &contents, &length, NULL));
+  for (guint k = 0; k < G_N_ELEMENTS (at); k++) {
+    char *copy = g_memdup2 (contents, length), *p = copy, *path, *expected;
+    gsize copy_length = length;
+    GError *error = NULL;
+
+    for (int line = 1; line < at[k].line; line++)
+      p = strchr (p, '\n') + 1;
+    if (p == copy + length) {   /* after the final newline: append the NUL */
+      copy = g_realloc (copy, length + 1);
+      p = copy + length;
+      copy_length++;
+    }
+    p[at[k].column - 1] = '\0';
+    path = g_build_filename (dir, "nul.lut", NULL);
+    assert_true (g_file_set_contents (path, copy, (gssize) copy_length, NULL));
+    assert_null (tp_lut_load (path, &error));
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE));
+    expected = g_strdup_printf ("%s:%d: NUL byte at column %d: not a text file", path, at[k].line,
+        at[k].column);
+    assert_string_equal (error->message, expected);
+    g_error_free (error);
+    g_free (expected);
+    g_free (path);
+    g_free (copy);
+  }
+  g_free (contents);
+  g_free (h811);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
+/* The API refuses what the loader refuses: ids the family lacks, sizes and positions beyond
+ * the limits (here in um, where the numbers are 1000× the mm limits). */
+static void
+test_add_tag_limits (void **state)
+{
+  GError *error = NULL;
+  TpLut *lut = tp_lut_new ("tag16h5", "um", &error);
+  TpPose pose;
+  double corners[4][3];
+
+  assert_non_null (lut);
+  assert_int_equal (lut->n_codes, 30);
+  tp_pose_identity (&pose);
+  assert_true (tp_lut_add_tag (lut, 29, 2400, &pose, 1, &error));
+  assert_false (tp_lut_add_tag (lut, 30, 2400, &pose, 1, &error));
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG));
+  assert_string_equal (error->message, "tag id 30 is not in family tag16h5 (ids 0..29)");
+  g_clear_error (&error);
+
+  pose.t[0] = 1e7 - 0.5;   /* corners at 10 m exactly: allowed */
+  assert_true (tp_lut_add_tag (lut, 1, 1, &pose, 1, &error));
+  pose.t[0] = 1.0000001e7;
+  assert_false (tp_lut_add_tag (lut, 2, 1, &pose, 1, &error));
+  assert_non_null (strstr (error->message, "centre x = 1e+07 um is beyond ±1e+07 um (10 m)"));
+  g_clear_error (&error);
+  pose.t[0] = 0;
+  assert_false (tp_lut_add_tag (lut, 2, 0.99, &pose, 1, &error));
+  assert_string_equal (error->message, "tag 2: size 0.99 um is outside 0.001 .. 10000 mm");
+  g_clear_error (&error);
+
+  for (int i = 0; i < 4; i++) {
+    tp_tag_corner_local (2400, i, corners[i]);
+    corners[i][1] += 1e7 - 1000;   /* the corners at y = 10 m + 200 um */
+  }
+  assert_false (tp_lut_add_tag_corners (lut, 3, (const double (*)[3]) corners, 1, &error));
+  assert_non_null (strstr (error->message, "tag 3: corner y = 1.0000"));
+  g_clear_error (&error);
+  assert_false (tp_lut_add_tag (lut, 3, 2400, &pose, 1e7, &error));
+  assert_string_equal (error->message, "tag 3: weight 1e+07 is outside 1e-06 .. 1e+06");
+  g_clear_error (&error);
+  assert_int_equal (tp_lut_size (lut), 2);
+  tp_lut_free (lut);
 }
 
 static void
@@ -739,6 +854,8 @@ main (void)
     cmocka_unit_test (test_save_load_round_trip),
     cmocka_unit_test (test_load_syntax),
     cmocka_unit_test (test_load_errors),
+    cmocka_unit_test (test_load_nul_byte),
+    cmocka_unit_test (test_add_tag_limits),
     cmocka_unit_test (test_load_save_io_errors),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);

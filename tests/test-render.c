@@ -563,10 +563,12 @@ test_bad_args (void **state)
   expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_NOT_FOUND, "tag99h99");
   tp_lut_free (lut);
 
-  /* An id beyond the family's codes (tag36h11 has 587). */
+  /* An id beyond the family's codes (tag36h11 has 587), which tp_lut_add_tag refuses but a
+   * hand-built TpLut can hold. */
   lut = tp_lut_new ("tag36h11", "mm", &error);
   g_assert_no_error (error);
-  assert_true (tp_lut_add_tag (lut, 587, TAG_SIZE_MM, &pose, 1.0, &error));
+  assert_true (tp_lut_add_tag (lut, 586, TAG_SIZE_MM, &pose, 1.0, &error));
+  g_array_index (lut->tags, TpLutTag, 0).id = 587;
   expect_render_error (lut, &cam, &pose, &params, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "587");
   tp_lut_free (lut);
 

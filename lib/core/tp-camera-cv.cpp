@@ -9,6 +9,8 @@
 #include <tagpose/tp-error.h>
 
 #include <cmath>
+#include <cstdarg>
+#include <cstring>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -16,73 +18,164 @@
 
 static const int allowed_n_dist[] = { 0, 4, 5, 8, 12, 14 };
 
+/* The file being read: its name and text, for errors that name the line of a field. */
+struct Source {
+  const char *path;
+  const char *text;
+  gsize length;
+};
+
+/* Line (1-based) of the first place @key appears as a field name in YAML (`key:`), XML
+ * (`<key>`) or JSON (`"key"`), or 0. */
+static int
+key_line (const Source &src, const char *key)
+{
+  gsize n = strlen (key);
+  int line = 1;
+
+  for (gsize i = 0; i + n <= src.length; i++) {
+    if (src.text[i] == '\n')
+      line++;
+    if (memcmp (src.text + i, key, n) != 0)
+      continue;
+    char before = i > 0 ? src.text[i - 1] : '\n', after = i + n < src.length ? src.text[i + n] : '\n';
+    if (strchr ("\n \t\"<{,", before) != NULL && strchr (":\"> \t", after) != NULL)
+      return line;
+  }
+  return 0;
+}
+
+/* Sets a TAGPOSE_ERROR_PARSE "FILE:LINE: message" naming the line of @key ("FILE: message"
+ * when the key is not in the text). */
+static void G_GNUC_PRINTF (4, 5)
+field_error (const Source &src, const char *key, GError **error, const char *format, ...)
+{
+  va_list args;
+  char *message;
+  int line = key_line (src, key);
+
+  va_start (args, format);
+  message = g_strdup_vprintf (format, args);
+  va_end (args);
+  if (line > 0)
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s:%d: %s", src.path, line, message);
+  else
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: %s", src.path, message);
+  g_free (message);
+}
+
 /* Reads the matrix at @key as CV_64F, one channel. FALSE with an error naming the field when it
  * is absent or is not a matrix. */
 static gboolean
-read_matrix (const cv::FileStorage &fs, const char *path, const char *key, cv::Mat &out,
+read_matrix (const cv::FileStorage &fs, const Source &src, const char *key, cv::Mat &out,
     GError **error)
 {
   cv::FileNode node = fs[key];
   cv::Mat m;
 
   if (node.isNone ()) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: missing %s", path, key);
+    field_error (src, key, error, "missing %s", key);
     return FALSE;
   }
   try {
     node >> m;
   } catch (const cv::Exception &e) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: %s is not a matrix (%s)", path, key,
-        e.err.c_str ());
+    field_error (src, key, error, "%s is not a matrix (%s)", key, e.err.c_str ());
     return FALSE;
   }
   if (m.channels () != 1) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: %s is not a matrix", path, key);
+    field_error (src, key, error, "%s is not a matrix", key);
     return FALSE;
   }
   m.convertTo (out, CV_64F);
   for (int r = 0; r < out.rows; r++)
     for (int c = 0; c < out.cols; c++)
       if (!std::isfinite (out.at<double> (r, c))) {
-        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: %s has a non-finite entry", path,
-            key);
+        field_error (src, key, error, "%s has a non-finite entry", key);
         return FALSE;
       }
   return TRUE;
 }
 
-/* Reads the image dimension at @key: a positive integer. */
+/* Reads the image dimension at @key: a positive integer up to TP_CAMERA_MAX_SIZE_PX. */
 static gboolean
-read_dimension (const cv::FileStorage &fs, const char *path, const char *key, int *out,
+read_dimension (const cv::FileStorage &fs, const Source &src, const char *key, int *out,
     GError **error)
 {
   cv::FileNode node = fs[key];
 
   if (node.isNone ()) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: missing %s", path, key);
+    field_error (src, key, error, "missing %s", key);
     return FALSE;
   }
   if (!node.isInt () || (int) node <= 0) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: %s must be a positive integer", path,
-        key);
+    field_error (src, key, error, "%s must be a positive integer", key);
+    return FALSE;
+  }
+  if ((int) node > TP_CAMERA_MAX_SIZE_PX) {
+    field_error (src, key, error, "%s %d px is more than any sensor has (at most %d)", key,
+        (int) node, TP_CAMERA_MAX_SIZE_PX);
     return FALSE;
   }
   *out = (int) node;
   return TRUE;
 }
 
+/* Checks the intrinsics against the TP_CAMERA_* limits: what no real camera and lens have. */
+static gboolean
+check_plausible (const Source &src, const TpCamera *cam, GError **error)
+{
+  static const char *const names[TP_CAMERA_MAX_DIST] = {
+    "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tau_x", "tau_y",
+  };
+  double fx = cam->K[0], fy = cam->K[4], cx = cam->K[2], cy = cam->K[5];
+
+  for (double f : { fx, fy })
+    if (f < TP_CAMERA_MIN_FOCAL_PX || f > TP_CAMERA_MAX_FOCAL_PX) {
+      field_error (src, "camera_matrix", error, "camera_matrix %s = %g px is outside %g .. %g px",
+          f == fx ? "fx" : "fy", f, TP_CAMERA_MIN_FOCAL_PX, TP_CAMERA_MAX_FOCAL_PX);
+      return FALSE;
+    }
+  if (fx / fy > TP_CAMERA_MAX_ASPECT || fy / fx > TP_CAMERA_MAX_ASPECT) {
+    field_error (src, "camera_matrix", error,
+        "camera_matrix fx = %g and fy = %g px differ by more than a factor %g", fx, fy,
+        TP_CAMERA_MAX_ASPECT);
+    return FALSE;
+  }
+  /* A principal point more than an image away from the sensor is a swapped or mistyped field. */
+  if (cx < -TP_CAMERA_MAX_CENTRE_OFFSET * cam->width
+      || cx > (1 + TP_CAMERA_MAX_CENTRE_OFFSET) * cam->width
+      || cy < -TP_CAMERA_MAX_CENTRE_OFFSET * cam->height
+      || cy > (1 + TP_CAMERA_MAX_CENTRE_OFFSET) * cam->height) {
+    field_error (src, "camera_matrix", error,
+        "camera_matrix principal point (%g, %g) px is more than an image away from the "
+        "%dx%d image", cx, cy, cam->width, cam->height);
+    return FALSE;
+  }
+  for (int i = 0; i < cam->n_dist; i++) {
+    double limit = i >= 12 ? TP_CAMERA_MAX_TILT_RAD : TP_CAMERA_MAX_COEFFICIENT;
+    if (fabs (cam->dist[i]) > limit) {
+      field_error (src, "distortion_coefficients", error,
+          "distortion_coefficients %s = %g is beyond ±%g%s", names[i], cam->dist[i], limit,
+          i >= 12 ? " rad (45 degrees)" : "");
+      return FALSE;
+    }
+  }
+  return TRUE;
+}
+
 /* Fills @cam from an open storage; @cam is only written on success. */
 static gboolean
-read_camera (const cv::FileStorage &fs, const char *path, TpCamera *cam, GError **error)
+read_camera (const cv::FileStorage &fs, const Source &src, TpCamera *cam, GError **error)
 {
   TpCamera result = { };
   cv::Mat K, D;
   gboolean n_dist_allowed = FALSE;
 
-  if (!read_matrix (fs, path, "camera_matrix", K, error))
+  if (!read_matrix (fs, src, "camera_matrix", K, error))
     return FALSE;
   if (K.rows != 3 || K.cols != 3) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE, "%s: camera_matrix must be 3x3", path);
+    field_error (src, "camera_matrix", error, "camera_matrix must be 3x3");
     return FALSE;
   }
   for (int i = 0; i < 9; i++)
@@ -90,32 +183,32 @@ read_camera (const cv::FileStorage &fs, const char *path, TpCamera *cam, GError 
   /* OpenCV's projection ignores skew; refuse it rather than silently drop it. */
   if (result.K[1] != 0.0 || result.K[3] != 0.0 || result.K[6] != 0.0 || result.K[7] != 0.0
       || result.K[8] != 1.0) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-        "%s: camera_matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew)", path);
+    field_error (src, "camera_matrix", error,
+        "camera_matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew)");
     return FALSE;
   }
   if (!(result.K[0] > 0.0) || !(result.K[4] > 0.0)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-        "%s: camera_matrix fx and fy must be positive", path);
+    field_error (src, "camera_matrix", error, "camera_matrix fx and fy must be positive");
     return FALSE;
   }
 
-  if (!read_matrix (fs, path, "distortion_coefficients", D, error))
+  if (!read_matrix (fs, src, "distortion_coefficients", D, error))
     return FALSE;
   for (int n : allowed_n_dist)
     n_dist_allowed |= (int) D.total () == n;
   if ((D.rows > 1 && D.cols > 1) || !n_dist_allowed) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-        "%s: distortion_coefficients must be 1xN or Nx1 with N = 0, 4, 5, 8, 12 or 14 "
-        "(got %dx%d)", path, D.rows, D.cols);
+    field_error (src, "distortion_coefficients", error,
+        "distortion_coefficients must be 1xN or Nx1 with N = 0, 4, 5, 8, 12 or 14 "
+        "(got %dx%d)", D.rows, D.cols);
     return FALSE;
   }
   result.n_dist = (int) D.total ();
   for (int i = 0; i < result.n_dist; i++)
     result.dist[i] = D.at<double> (i);
 
-  if (!read_dimension (fs, path, "image_width", &result.width, error)
-      || !read_dimension (fs, path, "image_height", &result.height, error))
+  if (!read_dimension (fs, src, "image_width", &result.width, error)
+      || !read_dimension (fs, src, "image_height", &result.height, error)
+      || !check_plausible (src, &result, error))
     return FALSE;
 
   *cam = result;
@@ -128,6 +221,7 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
   return tp_cxx_guard (path, error, [&] () -> gboolean {
     GError *file_error = NULL;
     char *contents = NULL;
+    const char *nul;
     gsize length = 0;
     gboolean ok = FALSE;
 
@@ -142,14 +236,29 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
       g_free (contents);
       return FALSE;
     }
+    /* FileStorage would stop at a NUL and read only what comes before it. */
+    nul = (const char *) memchr (contents, '\0', length);
+    if (nul != NULL) {
+      int line = 1, column = 1;
+      for (const char *p = contents; p < nul; p++, column++)
+        if (*p == '\n') {
+          line++;
+          column = 0;
+        }
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+          "%s:%d: NUL byte at column %d: not a text file", path, line, column);
+      g_free (contents);
+      return FALSE;
+    }
     try {
+      Source src = { path, contents, length };
       cv::FileStorage fs (std::string (contents, length),
           cv::FileStorage::READ | cv::FileStorage::MEMORY);
       if (!fs.isOpened () || !fs.root ().isMap ())
         g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
             "%s: not an OpenCV calibration file (YAML, XML or JSON)", path);
       else
-        ok = read_camera (fs, path, cam, error);
+        ok = read_camera (fs, src, cam, error);
     } catch (const cv::Exception &e) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
           "%s: not an OpenCV calibration file (%s); YAML files must start with %%YAML:1.0",

@@ -94,6 +94,7 @@ tp_lut_new (const char *family, const char *unit, GError **error)
   lut->family = g_strdup (family);
   lut->unit = g_strdup (unit);
   lut->unit_in_mm = unit_in_mm (unit);
+  lut->n_codes = tp_family_code_count (tp_family_find (family));
   lut->tags = g_array_new (FALSE, TRUE, sizeof (TpLutTag));
   lut->by_id = g_hash_table_new (g_direct_hash, g_direct_equal);
   return lut;
@@ -112,12 +113,17 @@ tp_lut_free (TpLut *lut)
   g_free (lut);
 }
 
-/* Checks what every tag needs: a new, non-negative id and a positive finite weight. */
+/* Checks what every tag needs: a new id the family has, a weight within the limits. */
 static gboolean
 check_new_tag (const TpLut *lut, int id, double weight, GError **error)
 {
   if (id < 0) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "negative tag id %d", id);
+    return FALSE;
+  }
+  if ((guint) id >= lut->n_codes) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "tag id %d is not in family %s (ids 0..%u)", id, lut->family, lut->n_codes - 1);
     return FALSE;
   }
   if (g_hash_table_contains (lut->by_id, GINT_TO_POINTER (id))) {
@@ -127,6 +133,50 @@ check_new_tag (const TpLut *lut, int id, double weight, GError **error)
   if (!(weight > 0.0) || !isfinite (weight)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
         "tag %d: weight must be positive (got %g)", id, weight);
+    return FALSE;
+  }
+  if (weight < TP_LUT_MIN_WEIGHT || weight > TP_LUT_MAX_WEIGHT) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "tag %d: weight %g is outside %g .. %g", id, weight, TP_LUT_MIN_WEIGHT, TP_LUT_MAX_WEIGHT);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* Checks that the @n points @p (LUT unit) lie within TP_LUT_MAX_EXTENT_MM of the origin on
+ * every axis; @what names them ("centre", "corner"). */
+static gboolean
+check_extent (const TpLut *lut, int id, const char *what, const double (*p)[3], int n,
+    GError **error)
+{
+  static const char axis[] = "xyz";
+  double limit = TP_LUT_MAX_EXTENT_MM / lut->unit_in_mm;
+
+  for (int i = 0; i < n; i++)
+    for (int a = 0; a < 3; a++)
+      if (!isfinite (p[i][a]) || fabs (p[i][a]) > limit) {
+        g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+            "tag %d: %s %c = %g %s is beyond ±%g %s (%g m): no array is that large", id, what,
+            axis[a], p[i][a], lut->unit, limit, lut->unit, TP_LUT_MAX_EXTENT_MM / 1e3);
+        return FALSE;
+      }
+  return TRUE;
+}
+
+/* Checks a tag's edge length (LUT unit) against the TP_LUT_*_TAG_SIZE_MM limits. */
+static gboolean
+check_size (const TpLut *lut, int id, double size, GError **error)
+{
+  if (!(size > 0.0) || !isfinite (size)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "tag %d: size must be positive (got %g)", id, size);
+    return FALSE;
+  }
+  if (size * lut->unit_in_mm < TP_LUT_MIN_TAG_SIZE_MM
+      || size * lut->unit_in_mm > TP_LUT_MAX_TAG_SIZE_MM) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "tag %d: size %g %s is outside %g .. %g mm", id, size, lut->unit,
+        TP_LUT_MIN_TAG_SIZE_MM, TP_LUT_MAX_TAG_SIZE_MM);
     return FALSE;
   }
   return TRUE;
@@ -146,13 +196,9 @@ tp_lut_add_tag (TpLut *lut, int id, double size, const TpPose *tag_in_array,
 {
   TpLutTag tag = { 0 };
 
-  if (!check_new_tag (lut, id, weight, error))
+  if (!check_new_tag (lut, id, weight, error) || !check_size (lut, id, size, error)
+      || !check_extent (lut, id, "centre", &tag_in_array->t, 1, error))
     return FALSE;
-  if (!(size > 0.0) || !isfinite (size)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "tag %d: size must be positive (got %g)", id, size);
-    return FALSE;
-  }
 
   tag.id = id;
   tag.size = size;
@@ -163,6 +209,8 @@ tp_lut_add_tag (TpLut *lut, int id, double size, const TpPose *tag_in_array,
     tp_tag_corner_local (size, i, local);
     tp_pose_apply (tag_in_array, local, tag.corners[i]);
   }
+  if (!check_extent (lut, id, "corner", (const double (*)[3]) tag.corners, 4, error))
+    return FALSE;
   append_tag (lut, &tag);
   return TRUE;
 }
@@ -254,7 +302,9 @@ tp_lut_add_tag_corners (TpLut *lut, int id, const double corners[4][3],
   int worst_corner = 0;
 
   if (!check_new_tag (lut, id, weight, error)
-      || !check_quadrilateral (id, corners, &tag.size, error))
+      || !check_quadrilateral (id, corners, &tag.size, error)
+      || !check_extent (lut, id, "corner", corners, 4, error)
+      || !check_size (lut, id, tag.size, error))
     return FALSE;
 
   for (int i = 0; i < 4; i++)
@@ -483,6 +533,10 @@ parse_key (Loader *ld, const Fields *f, GError **error)
     g_free (list);
     return FALSE;
   }
+  if (slot == &ld->name && !g_utf8_validate (f->rest, -1, NULL)) {
+    parse_error (ld, error, "the name is not UTF-8 text");
+    return FALSE;
+  }
   if (slot == &ld->unit && unit_in_mm (f->field[1]) == 0.0) {
     parse_error (ld, error, "unknown unit '%s' (use mm, um, m or in)", f->field[1]);
     return FALSE;
@@ -539,6 +593,12 @@ parse_tag (Loader *ld, const Fields *f, GError **error)
     ok = tp_lut_add_tag_corners (ld->lut, id, (const double (*)[3]) c, weight, &local);
   } else {
     TpPose pose;
+    for (int a = 0; a < 3; a++)
+      if (fabs (v[4 + a]) > TP_LUT_MAX_ANGLE_DEG) {
+        parse_error (ld, error, "tag %d: R%c = %g is beyond ±%g degrees (radians given?)", id,
+            "XYZ"[a], v[4 + a], TP_LUT_MAX_ANGLE_DEG);
+        return FALSE;
+      }
     tp_pose_from_xyz_euler_deg (v[1], v[2], v[3], v[4], v[5], v[6], &pose);
     ok = tp_lut_add_tag (ld->lut, id, v[0], &pose, weight, &local);
   }
@@ -574,12 +634,28 @@ tp_lut_load (const char *path, GError **error)
 {
   GError *file_error = NULL;
   Loader ld = { .path = path };
-  char *contents, *line, *next;
+  char *contents, *line, *next, *nul;
   gboolean have_magic = FALSE, ok = TRUE;
+  gsize length;
 
-  if (!g_file_get_contents (path, &contents, NULL, &file_error)) {
+  if (!g_file_get_contents (path, &contents, &length, &file_error)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s", file_error->message);
     g_error_free (file_error);
+    return NULL;
+  }
+  /* The line parser stops at a NUL: everything after it would be silently ignored. */
+  nul = memchr (contents, '\0', length);
+  if (nul != NULL) {
+    const char *line_start = contents;
+    ld.line = 1;
+    for (const char *p = contents; p < nul; p++)
+      if (*p == '\n') {
+        ld.line++;
+        line_start = p + 1;
+      }
+    parse_error (&ld, error, "NUL byte at column %d: not a text file",
+        (int) (nul - line_start) + 1);
+    g_free (contents);
     return NULL;
   }
 

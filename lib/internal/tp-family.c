@@ -54,6 +54,15 @@ tp_family_list (void)
   return g_strjoinv (", ", (char **) family_names);
 }
 
+guint
+tp_family_code_count (const TpFamily *family)
+{
+  apriltag_family_t *f = family->create ();
+  guint n = f->ncodes;
+  family->destroy (f);
+  return n;
+}
+
 guint64
 tp_family_decode_table_bytes (const apriltag_family_t *family, int max_hamming)
 {

@@ -23,6 +23,9 @@ G_GNUC_INTERNAL const char *const *tp_family_names (void);
 /* "tag16h5, tag25h9, ...", for error messages. g_free() it. */
 G_GNUC_INTERNAL char *tp_family_list (void);
 
+/* Codes in @family (valid tag ids are 0 .. count-1), read from libapriltag. */
+G_GNUC_INTERNAL guint tp_family_code_count (const TpFamily *family);
+
 /* Bytes of the decode table libapriltag builds for @family at @max_hamming corrected bits. */
 G_GNUC_INTERNAL guint64 tp_family_decode_table_bytes (const apriltag_family_t *family, int max_hamming);
 

@@ -15,6 +15,16 @@ G_BEGIN_DECLS
 
 #define TP_CAMERA_MAX_DIST 14
 
+/* What a real camera can be; a calibration file beyond these is refused as a mistake (swapped
+ * fields, a stray digit, radians for degrees). */
+#define TP_CAMERA_MAX_SIZE_PX 65536        /* image_width, image_height */
+#define TP_CAMERA_MIN_FOCAL_PX 1.0         /* fx, fy .. */
+#define TP_CAMERA_MAX_FOCAL_PX 1e7
+#define TP_CAMERA_MAX_ASPECT 4.0           /* fx / fy and fy / fx */
+#define TP_CAMERA_MAX_CENTRE_OFFSET 1.0    /* cx, cy within this many image sizes of the image */
+#define TP_CAMERA_MAX_COEFFICIENT 1e6      /* |k1| .. |s4| */
+#define TP_CAMERA_MAX_TILT_RAD 0.785398163 /* |tau_x|, |tau_y|: 45 degrees */
+
 /* An intrinsic camera model. Plain value type, no ownership. */
 typedef struct {
   int width;                        /* image width, px */
@@ -28,8 +38,10 @@ typedef struct {
 TP_API void tp_camera_init_pinhole (TpCamera *cam, int width, int height,
     double fx, double fy, double cx, double cy);
 
-/* Reads an OpenCV calibration file. Errors name the file and the missing or bad field.
- * Returns FALSE and sets @error on failure; @cam is left untouched then. */
+/* Reads an OpenCV calibration file. Errors name the file, the line of the bad field where it
+ * can be found ("FILE:LINE: ..."), and the field; NUL bytes and values beyond the
+ * TP_CAMERA_* limits are refused. Returns FALSE and sets @error on failure; @cam is left
+ * untouched then. */
 TP_API gboolean tp_camera_load (const char *path, TpCamera *cam, GError **error);
 
 /* Writes @cam as an OpenCV calibration file; the format follows the extension
