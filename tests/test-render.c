@@ -512,6 +512,113 @@ expect_render_error (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
   g_error_free (error);
 }
 
+/* The camera's response: full well and gamma map every linear level as documented, on a
+ * uniform background (no edges, so no rounding of blurred values). */
+static void
+test_response (void **state)
+{
+  TpLut *lut = h811_grid ();
+  TpRenderParams params;
+  TpCamera cam;
+  TpPose far_away;
+  static const struct {
+    double exposure, full_well, gamma;
+  } cases[] = {
+    { 1.0, 0.0, 0.5 }, { 0.25, 0.0, 0.5 }, { 1.0, 0.0, 2.2 }, { 1.0, 150.0, 1.0 },
+    { 1.0, 150.0, 0.45 }, { 2.0, 0.0, 1.0 }, { 2.0, 300.0, 0.5 }, { 0.5, 0.0, 1.0 / 2.2 },
+  };
+
+  small_camera (&cam, FALSE);
+  tp_pose_from_xyz_euler_deg (500.0, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0, &far_away);
+  for (guint k = 0; k < G_N_ELEMENTS (cases); k++) {
+    guint8 *img;
+    double linear, want;
+
+    tp_render_params_init (&params);
+    params.exposure = cases[k].exposure;
+    params.full_well = cases[k].full_well;
+    params.gamma = cases[k].gamma;
+    img = render (lut, &cam, &far_away, &params);
+    linear = params.background * params.exposure;
+    if (params.full_well > 0.0)
+      linear = MIN (linear, params.full_well);
+    want = MIN (255.0, floor (255.0 * pow (linear / 255.0, params.gamma) + 0.5));
+    for (int i = 0; i < WIDTH * HEIGHT; i++)
+      if (img[i] != want)
+        fail_msg ("case %u: pixel %d is %d, want %g", k, i, img[i], want);
+    g_free (img);
+  }
+  tp_lut_free (lut);
+}
+
+/* Vignetting follows 1 − v·(r/r_corner)² about the principal point; glare leaves a uniform
+ * image as it is, keeps the light of a scene and lifts its darkest modules towards the local
+ * mean. */
+static void
+test_vignetting_and_glare (void **state)
+{
+  TpLut *lut = h811_grid ();
+  TpRenderParams params;
+  TpCamera cam;
+  TpPose far_away, pose;
+  guint8 *img, *glared;
+  double cx, cy, r2_corner = 0.0, sum = 0.0, sum_glared = 0.0;
+  int dark = 255, dark_glared = 255;
+
+  small_camera (&cam, FALSE);
+  cx = cam.K[2];
+  cy = cam.K[5];
+  for (int k = 0; k < 4; k++) {
+    double du = (k & 1 ? WIDTH - 0.5 : -0.5) - cx, dv = (k & 2 ? HEIGHT - 0.5 : -0.5) - cy;
+    r2_corner = MAX (r2_corner, du * du + dv * dv);
+  }
+  tp_pose_from_xyz_euler_deg (500.0, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0, &far_away);
+  tp_render_params_init (&params);
+  params.vignetting = 0.4;
+  params.blur_sigma_px = 0.0;
+  img = render (lut, &cam, &far_away, &params);
+  for (int v = 0; v < HEIGHT; v += 7)
+    for (int u = 0; u < WIDTH; u += 5) {
+      double r2 = (u - cx) * (u - cx) + (v - cy) * (v - cy);
+      assert_double_near (img[v * WIDTH + u], params.background * (1 - 0.4 * r2 / r2_corner), 0.5);
+    }
+  /* The farthest pixel centre is half a pixel's diagonal inside the corner: 40 % less light. */
+  assert_double_near (img[(HEIGHT - 1) * WIDTH], 0.6 * params.background, 1.5);
+  g_free (img);
+
+  tp_render_params_init (&params);
+  params.glare = 0.1;
+  params.glare_sigma_px = 20;
+  img = render (lut, &cam, &far_away, &params);
+  for (int i = 0; i < WIDTH * HEIGHT; i++)
+    assert_int_equal (img[i], (int) params.background);
+  g_free (img);
+
+  tp_pose_from_xyz_euler_deg (0.4, 0.3, HOME_Z_MM, 5.0, 5.0, 20.0, &pose);
+  params.glare = 0.0;
+  img = render (lut, &cam, &pose, &params);
+  params.glare = 0.1;
+  glared = render (lut, &cam, &pose, &params);
+  for (int i = 0; i < WIDTH * HEIGHT; i++) {
+    sum += img[i];
+    sum_glared += glared[i];
+    dark = MIN (dark, img[i]);
+    dark_glared = MIN (dark_glared, glared[i]);
+  }
+  print_message ("glare 10 %%, sigma 20 px: mean %.3f -> %.3f DN, darkest %d -> %d DN\n",
+      sum / (WIDTH * HEIGHT), sum_glared / (WIDTH * HEIGHT), dark, dark_glared);
+  /* Light is moved, not made: the mean changes only by what the clamped borders reflect
+   * (measured 0.006 DN). */
+  assert_double_near (sum_glared / (WIDTH * HEIGHT), sum / (WIDTH * HEIGHT), 0.02);
+  /* The darkest black module gets a tenth of its neighbourhood's excess over black (25 DN); the
+   * neighbourhood is a mix of white (220) and black (measured: 6 DN, a local mean of ~85). */
+  assert_true (dark_glared - dark >= 0.1 * 0.2 * (220 - 25));
+  assert_true (dark_glared - dark <= 0.1 * 0.5 * (220 - 25));
+  g_free (img);
+  g_free (glared);
+  tp_lut_free (lut);
+}
+
 static void
 test_bad_args (void **state)
 {
@@ -549,6 +656,21 @@ test_bad_args (void **state)
   bad = params;
   bad.exposure = -0.5;
   expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "exposure");
+  bad = params;
+  bad.vignetting = 1.5;
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "vignetting");
+  bad = params;
+  bad.glare = NAN;
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "glare");
+  bad = params;
+  bad.glare_sigma_px = 0;
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "glare sigma");
+  bad = params;
+  bad.full_well = -1;
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "full well");
+  bad = params;
+  bad.gamma = 0;
+  expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "gamma");
   bad = params;
   bad.white = INFINITY;
   expect_render_error (lut, &cam, &pose, &bad, buf, WIDTH, TAGPOSE_ERROR_INVALID_ARG, "white");
@@ -883,12 +1005,18 @@ test_tool_bad_options (void **state)
   const char *const bad_axis[] = { "--out-dir", "/nonexistent", "--staircase", "q,1,2,3", NULL };
   const char *const bad_pose[] = { "--out-dir", "/nonexistent", "--pose", "1,2", NULL };
   const char *const bad_noise[] = { "--out-dir", "/nonexistent", "--noise", "-1", NULL };
+  const char *const bad_gamma[] = { "--out-dir", "/nonexistent", "--gamma", "0", NULL };
+  const char *const bad_vignetting[] = { "--out-dir", "/nonexistent", "--vignetting", "1.1", NULL };
+  const char *const bad_glare[] = { "--out-dir", "/nonexistent", "--glare", "-0.1", NULL };
+  const char *const bad_glare_sigma[] = { "--out-dir", "/nonexistent", "--glare-sigma", "0", NULL };
+  const char *const bad_full_well[] = { "--out-dir", "/nonexistent", "--full-well", "-5", NULL };
   const struct {
     const char *const *args;
     const char *option;
   } cases[] = {
     { no_out, "--out-dir" }, { bad_axis, "--staircase" }, { bad_pose, "--pose" },
-    { bad_noise, "--noise" },
+    { bad_noise, "--noise" }, { bad_gamma, "--gamma" }, { bad_vignetting, "--vignetting" },
+    { bad_glare, "--glare:" }, { bad_glare_sigma, "--glare-sigma" }, { bad_full_well, "--full-well" },
   };
 
   for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
@@ -912,6 +1040,8 @@ main (void)
     cmocka_unit_test (test_deterministic_noise),
     cmocka_unit_test (test_noise_statistics),
     cmocka_unit_test (test_exposure),
+    cmocka_unit_test (test_response),
+    cmocka_unit_test (test_vignetting_and_glare),
     cmocka_unit_test (test_bad_args),
     cmocka_unit_test (test_empty_lut),
     cmocka_unit_test (test_png_roundtrip),

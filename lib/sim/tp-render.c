@@ -25,8 +25,12 @@
  * two tags or the plate's edge meet in one pixel are supersample² rays averaged, bilinearly
  * interpolated between the corner rays (exact for a pinhole, ~1e-5 px off with distortion).
  *
- * Then a separable Gaussian blur (clamped borders), exposure, Gaussian noise (xoshiro256**
- * seeded through splitmix64, Box–Muller), rounding and clipping to 0..255.
+ * Then the optics: vignetting (a radial fall-off of the light, 1 − v·(r/r_corner)²), defocus (a
+ * separable Gaussian blur, clamped borders) and veiling glare (a share of the light spread by a
+ * wide Gaussian, three box passes). Then the sensor: exposure, Gaussian noise (xoshiro256**
+ * seeded through splitmix64, Box–Muller), saturation at the full well. Then the encoding:
+ * gamma, rounding and clipping to 0..255. Each stage with its default is the identity, so the
+ * default images do not change when a stage is added.
  */
 #include <tagpose/tp-render.h>
 
@@ -50,6 +54,8 @@
 #define PARALLAX_SAMPLES 17       /* per image axis, when estimating the steepest ray */
 #define MAX_BLUR_SIGMA_PX 100.0
 #define BLUR_RADIUS_SIGMAS 4.0
+#define MAX_GLARE_SIGMA_PX 1000.0
+#define GLARE_BOX_PASSES 3        /* box blurs whose sum approximates the glare's Gaussian */
 
 /* One tag as the renderer sees it. */
 typedef struct {
@@ -98,6 +104,11 @@ tp_render_params_init (TpRenderParams *p)
   p->exposure = 1.0;
   p->noise_sigma = 0.0;
   p->seed = 0;
+  p->vignetting = 0.0;
+  p->glare = 0.0;
+  p->glare_sigma_px = 50.0;
+  p->full_well = 0.0;
+  p->gamma = 1.0;
 }
 
 /* Chebyshev distance from (x, y) to a box, 0 inside. */
@@ -608,6 +619,67 @@ gaussian_blur (float *img, int w, int h, double sigma)
   g_free (tmp);
 }
 
+/* Vignetting: the light falls off as 1 − v·(r/r_corner)², r from the principal point and r_corner
+ * its distance to the farthest image corner (a smooth, cos⁴-like law to second order). */
+static void
+apply_vignetting (float *img, const TpCamera *cam, double v)
+{
+  double cx = cam->K[2], cy = cam->K[5], r2_corner = 0.0;
+
+  for (int k = 0; k < 4; k++) {
+    double du = (k & 1 ? cam->width - 0.5 : -0.5) - cx, dv = (k & 2 ? cam->height - 0.5 : -0.5) - cy;
+    r2_corner = MAX (r2_corner, du * du + dv * dv);
+  }
+  for (int y = 0; y < cam->height; y++) {
+    float *row = &img[(gsize) y * cam->width];
+    double dv2 = (y - cy) * (y - cy);
+    for (int x = 0; x < cam->width; x++)
+      row[x] *= (float) (1.0 - v * ((x - cx) * (x - cx) + dv2) / r2_corner);
+  }
+}
+
+/* One box blur of half-width @r along a line of @n samples @stride apart (clamped ends), into
+ * @out (contiguous). A running sum in double keeps it exact enough over 5000 px. */
+static void
+box_line (const float *in, int n, gsize stride, int r, float *out)
+{
+  double sum = 0.0, inv = 1.0 / (2 * r + 1);
+
+  for (int i = -r - 1; i < r; i++)
+    sum += in[(gsize) CLAMP (i, 0, n - 1) * stride];
+  for (int i = 0; i < n; i++) {
+    sum += in[(gsize) CLAMP (i + r, 0, n - 1) * stride]
+        - in[(gsize) CLAMP (i - r - 1, 0, n - 1) * stride];
+    out[i] = (float) (sum * inv);
+  }
+}
+
+/* Veiling glare: (1 − g)·img + g·G_sigma*img, the wide Gaussian approximated by
+ * GLARE_BOX_PASSES box blurs of equal variance per axis (σ² = passes·((2r+1)² − 1)/12). */
+static void
+apply_glare (float *img, int w, int h, double g, double sigma)
+{
+  int r = MAX (1, (int) floor (0.5 * (sqrt (12.0 * sigma * sigma / GLARE_BOX_PASSES + 1.0) - 1.0) + 0.5));
+  float *spread = g_memdup2 (img, sizeof (float) * w * h);
+  float *line = g_new (float, MAX (w, h));
+
+  for (int pass = 0; pass < GLARE_BOX_PASSES; pass++) {
+    for (int y = 0; y < h; y++) {
+      box_line (&spread[(gsize) y * w], w, 1, r, line);
+      memcpy (&spread[(gsize) y * w], line, sizeof (float) * w);
+    }
+    for (int x = 0; x < w; x++) {
+      box_line (&spread[x], h, w, r, line);
+      for (int y = 0; y < h; y++)
+        spread[(gsize) y * w + x] = line[y];
+    }
+  }
+  for (gsize i = 0; i < (gsize) w * h; i++)
+    img[i] = (float) ((1.0 - g) * img[i] + g * spread[i]);
+  g_free (line);
+  g_free (spread);
+}
+
 /* xoshiro256** seeded through splitmix64: fast, and the same numbers on every platform. */
 typedef struct {
   guint64 s[4];
@@ -657,7 +729,7 @@ rng_uniform (Rng *rng)
   return ((rng_next (rng) >> 11) + 1) * 0x1.0p-53;
 }
 
-/* Exposure, noise, rounding and clipping of @img into @out. */
+/* Exposure, noise, full well, gamma, rounding and clipping of @img into @out. */
 static void
 quantise (const float *img, int w, int h, const TpRenderParams *params, guint8 *out,
     int stride)
@@ -684,6 +756,10 @@ quantise (const float *img, int w, int h, const TpRenderParams *params, guint8 *
         }
         have_spare = !have_spare;
       }
+      if (params->full_well > 0.0)
+        value = MIN (value, params->full_well);
+      if (params->gamma != 1.0)
+        value = value > 0.0 ? 255.0 * pow (value / 255.0, params->gamma) : 0.0;
       dst[u] = (guint8) CLAMP (floor (value + 0.5), 0.0, 255.0);
     }
   }
@@ -740,6 +816,32 @@ check_args (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
         "render: noise sigma must be finite and >= 0 (got %g)", p->noise_sigma);
     return FALSE;
   }
+  if (!(p->vignetting >= 0.0 && p->vignetting <= 1.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: vignetting must be in [0, 1] (got %g)", p->vignetting);
+    return FALSE;
+  }
+  if (!(p->glare >= 0.0 && p->glare <= 1.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: glare must be in [0, 1] (got %g)", p->glare);
+    return FALSE;
+  }
+  if (!(p->glare_sigma_px > 0.0 && p->glare_sigma_px <= MAX_GLARE_SIGMA_PX)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: glare sigma must be in (0, %g] px (got %g)", MAX_GLARE_SIGMA_PX,
+        p->glare_sigma_px);
+    return FALSE;
+  }
+  if (!(p->full_well >= 0.0 && isfinite (p->full_well))) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: full well must be finite and >= 0 (got %g)", p->full_well);
+    return FALSE;
+  }
+  if (!(p->gamma > 0.0 && p->gamma <= 10.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: gamma must be in (0, 10] (got %g)", p->gamma);
+    return FALSE;
+  }
   if (!tp_maths_pose_is_finite (pose)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "render: the pose is not finite");
     return FALSE;
@@ -793,8 +895,12 @@ tp_render (const TpLut *lut, const TpCamera *cam, const TpPose *array_in_camera,
 
   img = g_new (float, (gsize) cam->width * cam->height);
   rasterise (&scene, cam, params->supersample, img);
+  if (params->vignetting > 0.0)
+    apply_vignetting (img, cam, params->vignetting);
   if (params->blur_sigma_px > 0.0)
     gaussian_blur (img, cam->width, cam->height, params->blur_sigma_px);
+  if (params->glare > 0.0)
+    apply_glare (img, cam->width, cam->height, params->glare, params->glare_sigma_px);
   quantise (img, cam->width, cam->height, params, out, stride);
 
   g_free (img);

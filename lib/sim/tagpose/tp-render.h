@@ -1,8 +1,10 @@
 /* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-render.h — synthetic images of a tag array seen through a camera model.
  *
- * Area-correct: a pixel that straddles an edge is supersampled. Then defocus blur, exposure and
- * sensor noise. Deterministic for a given seed. Output is GRAY8 in OpenCV's pixel convention.
+ * Area-correct: a pixel that straddles an edge is supersampled. Then the optics (vignetting,
+ * defocus blur, veiling glare), the sensor (exposure, noise, full well) and the camera's
+ * encoding (gamma, 8 bits). Deterministic for a given seed. Output is GRAY8 in OpenCV's pixel
+ * convention.
  */
 #pragma once
 
@@ -23,10 +25,21 @@ typedef struct {
   double black;           /* level of black modules at exposure 1, DN, default 25 */
   double background;      /* level outside the array's tags' white borders, DN, default 200 */
   double exposure;        /* multiplies all levels (then clipped to 0..255), default 1 */
-  double noise_sigma;     /* Gaussian sensor noise, DN, 0 = none, default 0 */
+  double noise_sigma;     /* Gaussian sensor noise, DN (linear, before the gamma), 0 = none,
+                             default 0 */
   guint64 seed;           /* noise seed */
+  double vignetting;      /* relative fall-off of the light at the image corners, 0 .. 1:
+                             1 − vignetting·(r/r_corner)², r from the principal point;
+                             default 0 */
+  double glare;           /* share of the light spread by veiling glare, 0 .. 1, default 0 */
+  double glare_sigma_px;  /* width of the glare's Gaussian, px, > 0, default 50 */
+  double full_well;       /* linear level at which the sensor saturates, DN (0 .. 255 scale),
+                             0 = none (only the 8-bit range clips), default 0 */
+  double gamma;           /* encoding exponent: out = 255·(linear/255)^gamma, > 0, default 1
+                             (0.45 .. 0.5 as many UVC and GigE cameras deliver) */
 } TpRenderParams;
 
+/* Fills @p with the defaults above: an ideal linear camera with 0.8 px of blur. */
 TP_API void tp_render_params_init (TpRenderParams *p);
 
 /* Renders @lut's array at @array_in_camera through @cam into @out (cam->width × cam->height,
