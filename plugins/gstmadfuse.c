@@ -30,6 +30,8 @@
 #include <tagpose/tagpose.h>
 #include <tagpose-meta.h>
 
+#include <math.h>
+
 GST_DEBUG_CATEGORY_STATIC (gst_tagpose_madfuse_debug);
 #define GST_CAT_DEFAULT gst_tagpose_madfuse_debug
 
@@ -51,7 +53,7 @@ enum
 /* Not positive: use the image centre from the caps. */
 #define DEFAULT_CENTER_XY -1.0
 /* Eq. (11) weights lie in [1e-3, center-wmax] (m <= 0, tp_fuse's floor): only their ratios
- * matter, and far larger ones overflow the weighted rotation mean (1e300 does). */
+ * matter, so larger values add nothing (tp_fuse normalises them: they would not overflow). */
 #define MAX_CENTER_WMAX 1e6
 
 struct _GstTagposeMadfuse
@@ -253,11 +255,21 @@ fuse_tags (GstTagposeMadfuse * self, const TpFusionParams * params, TagposePoseM
     pose->tag_poses[i].inlier = g_array_index (self->inliers, gboolean, i);
 }
 
-/* A joint pose is already one pose: it only has to meet min-tags. */
+static gboolean
+pose_is_finite (const TpPose * p)
+{
+  for (int i = 0; i < 9; i++)
+    if (!isfinite (p->R[i]))
+      return FALSE;
+  return isfinite (p->t[0]) && isfinite (p->t[1]) && isfinite (p->t[2]);
+}
+
+/* A joint pose is already one pose: it only has to meet min-tags (and be finite). */
 static void
 take_joint (const TpFusionParams * params, const TagposePoseMeta * pose, TpFusedPose * fused)
 {
-  fused->valid = pose->joint_valid && pose->joint_n_used >= (guint) params->min_tags;
+  fused->valid = pose->joint_valid && pose->joint_n_used >= (guint) params->min_tags
+      && pose_is_finite (&pose->joint);
   fused->array_in_camera = pose->joint;
   fused->n_used = pose->joint_n_used;
   fused->n_rejected = pose->joint_n_rejected;
@@ -322,6 +334,11 @@ gst_tagpose_madfuse_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
   }
   if (fused.valid && self->mavg != NULL)
     tp_mavg_push (self->mavg, &fused.array_in_camera, &fused.array_in_camera);
+  /* Never a valid pose that is not finite, whatever came in. */
+  if (fused.valid && !pose_is_finite (&fused.array_in_camera)) {
+    GST_LOG_OBJECT (self, "fused pose not finite: invalid");
+    fused.valid = FALSE;
+  }
 
   pose->fused_done = TRUE;
   pose->fused_valid = fused.valid;

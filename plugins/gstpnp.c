@@ -4,6 +4,8 @@
  * A thin wrapper over tp_pnp_solve_tag() / tp_pnp_solve_joint(): the image is never touched.
  * The tag LUT and the camera calibration are loaded when the element starts (READY -> PAUSED);
  * a change of their paths while running is refused with a warning (gsttagposeproperty.h).
+ * Every solve's verdict (tp_pnp_check_pose) is counted per solver; the counts, the family
+ * mismatches and the ids not in the LUT are the `stats` property and a bus message at EOS.
  */
 /**
  * SECTION:element-pnp
@@ -43,6 +45,8 @@ enum
   PROP_SOLVER,
   PROP_MODE,
   PROP_REJECT_PX,
+  PROP_MAX_RMS_PX,
+  PROP_STATS,
 };
 
 #define DEFAULT_SOLVER TP_SOLVER_APRILTAG
@@ -60,16 +64,27 @@ struct _GstTagposePnp
   TpSolver solver;
   TpPnpMode mode;
   gdouble reject_px;
+  gdouble max_rms_px;
 
   /* Set in start() and cleared in stop(), both under the object lock; the streaming thread
    * reads them without the lock in between. */
   TpLut *lut;
+  gchar *lut_path_in_use;       /* the file @lut came from, for messages */
   GQuark lut_family;
   TpCamera camera;
+
+  /* What this run saw (reset in start()): written by the streaming thread under the object
+   * lock, read by the `stats` property. */
+  guint64 verdicts[TP_SOLVER_COUNT][TP_POSE_VERDICT_COUNT];   /* solves by solver and verdict */
+  guint64 n_family_mismatch;    /* detections of another family than the LUT's */
+  guint64 n_unknown_detections; /* detections of the LUT's family with an id not in it */
+  GArray *unknown_ids;          /* gint, sorted, each id once */
 
   /* Streaming thread only. */
   gboolean warned_caps_size;
   gboolean warned_no_detections;
+  gboolean warned_family;
+  gboolean warned_unknown;
   GArray *tag_poses;            /* TagposeTagPose scratch */
   GArray *joint_detections;     /* TpDetection scratch */
 };
@@ -121,6 +136,98 @@ gst_tagpose_pnp_mode_get_type (void)
   return type;
 }
 
+/* "586, 601" from the sorted @ids. */
+static gchar *
+ids_to_string (const GArray * ids)
+{
+  GString *str = g_string_new (NULL);
+
+  for (guint i = 0; i < ids->len; i++)
+    g_string_append_printf (str, "%s%d", i > 0 ? ", " : "", g_array_index (ids, gint, i));
+  return g_string_free (str, FALSE);
+}
+
+/* The counts of this run as a "tagpose-pnp-stats" structure (docs/ELEMENTS.md, pnp "Checks
+ * and counts"): totals per verdict, "<solver>-<verdict>" for every solver that ran, the
+ * family mismatches, the unknown ids and their detections. Call with the object lock held. */
+static GstStructure *
+stats_locked (GstTagposePnp * self)
+{
+  GstStructure *st = gst_structure_new_empty ("tagpose-pnp-stats");
+  guint64 total[TP_POSE_VERDICT_COUNT] = { 0 }, solves = 0;
+  GValue ids = G_VALUE_INIT, id = G_VALUE_INIT;
+
+  for (int s = 0; s < TP_SOLVER_COUNT; s++) {
+    guint64 n = 0;
+    for (int v = 0; v < TP_POSE_VERDICT_COUNT; v++)
+      n += self->verdicts[s][v];
+    if (n == 0)
+      continue;
+    for (int v = 0; v < TP_POSE_VERDICT_COUNT; v++) {
+      gchar *name = g_strdup_printf ("%s-%s", tp_solver_name ((TpSolver) s),
+          tp_pose_verdict_name ((TpPoseVerdict) v));
+      gst_structure_set (st, name, G_TYPE_UINT64, self->verdicts[s][v], NULL);
+      g_free (name);
+      total[v] += self->verdicts[s][v];
+    }
+    solves += n;
+  }
+  gst_structure_set (st, "solves", G_TYPE_UINT64, solves, NULL);
+  for (int v = 0; v < TP_POSE_VERDICT_COUNT; v++)
+    gst_structure_set (st, tp_pose_verdict_name ((TpPoseVerdict) v), G_TYPE_UINT64, total[v],
+        NULL);
+
+  g_value_init (&ids, GST_TYPE_ARRAY);
+  g_value_init (&id, G_TYPE_INT);
+  for (guint i = 0; i < self->unknown_ids->len; i++) {
+    g_value_set_int (&id, g_array_index (self->unknown_ids, gint, i));
+    gst_value_array_append_value (&ids, &id);
+  }
+  gst_structure_set (st, "family-mismatches", G_TYPE_UINT64, self->n_family_mismatch,
+      "unknown-detections", G_TYPE_UINT64, self->n_unknown_detections, NULL);
+  gst_structure_take_value (st, "unknown-ids", &ids);
+  g_value_unset (&id);
+  return st;
+}
+
+/* Counts one solve of @solver with @verdict. */
+static void
+count_verdict (GstTagposePnp * self, TpSolver solver, TpPoseVerdict verdict)
+{
+  GST_OBJECT_LOCK (self);
+  self->verdicts[solver][verdict]++;
+  GST_OBJECT_UNLOCK (self);
+}
+
+static void
+reset_stats_locked (GstTagposePnp * self)
+{
+  memset (self->verdicts, 0, sizeof self->verdicts);
+  self->n_family_mismatch = 0;
+  self->n_unknown_detections = 0;
+  g_array_set_size (self->unknown_ids, 0);
+}
+
+/* Adds @id to the sorted set of unknown ids; TRUE if it is new. Object lock held. */
+static gboolean
+add_unknown_id_locked (GstTagposePnp * self, gint id)
+{
+  guint lo = 0, hi = self->unknown_ids->len;
+
+  while (lo < hi) {
+    guint mid = (lo + hi) / 2;
+    gint v = g_array_index (self->unknown_ids, gint, mid);
+    if (v == id)
+      return FALSE;
+    if (v < id)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  g_array_insert_val (self->unknown_ids, lo, id);
+  return TRUE;
+}
+
 static void
 gst_tagpose_pnp_set_property (GObject * object, guint prop_id, const GValue * value,
     GParamSpec * pspec)
@@ -153,6 +260,11 @@ gst_tagpose_pnp_set_property (GObject * object, guint prop_id, const GValue * va
       self->reject_px = g_value_get_double (value);
       GST_OBJECT_UNLOCK (self);
       break;
+    case PROP_MAX_RMS_PX:
+      GST_OBJECT_LOCK (self);
+      self->max_rms_px = g_value_get_double (value);
+      GST_OBJECT_UNLOCK (self);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
@@ -181,6 +293,12 @@ gst_tagpose_pnp_get_property (GObject * object, guint prop_id, GValue * value,
       break;
     case PROP_REJECT_PX:
       g_value_set_double (value, self->reject_px);
+      break;
+    case PROP_MAX_RMS_PX:
+      g_value_set_double (value, self->max_rms_px);
+      break;
+    case PROP_STATS:
+      g_value_take_boxed (value, stats_locked (self));
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
@@ -242,12 +360,16 @@ gst_tagpose_pnp_start (GstBaseTransform * trans)
 
   GST_OBJECT_LOCK (self);
   self->lut = lut;
+  g_free (self->lut_path_in_use);
+  self->lut_path_in_use = lut_path;
   self->lut_family = g_quark_from_string (lut->family);
   self->camera = camera;
+  reset_stats_locked (self);
   GST_OBJECT_UNLOCK (self);
   self->warned_caps_size = FALSE;
   self->warned_no_detections = FALSE;
-  g_free (lut_path);
+  self->warned_family = FALSE;
+  self->warned_unknown = FALSE;
   g_free (camera_path);
   return TRUE;
 
@@ -296,38 +418,83 @@ gst_tagpose_pnp_set_caps (GstBaseTransform * trans, GstCaps * incaps, GstCaps * 
   return TRUE;
 }
 
-/* The LUT entry of @tag, or NULL when its family or id is not in the LUT. */
-static const TpLutTag *
-find_lut_tag (GstTagposePnp * self, const TagposeDetectionMeta * det,
-    const TagposeTag * tag)
+/* Detections of another family than the LUT's: none can be solved. Counted; warned about
+ * once per run, naming both families and the LUT. */
+static void
+note_family_mismatch (GstTagposePnp * self, const TagposeDetectionMeta * det)
 {
-  return det->family == self->lut_family ? tp_lut_find (self->lut, tag->id) : NULL;
+  GST_OBJECT_LOCK (self);
+  self->n_family_mismatch += det->n_tags;
+  GST_OBJECT_UNLOCK (self);
+  if (self->warned_family)
+    return;
+  self->warned_family = TRUE;
+  GST_ELEMENT_WARNING (self, STREAM, WRONG_TYPE,
+      ("The detections are of family %s but the tag LUT %s is of family %s: no tag can be "
+          "solved (set apriltagdetect's family or use a %s LUT)",
+          g_quark_to_string (det->family), self->lut_path_in_use, self->lut->family,
+          g_quark_to_string (det->family)),
+      ("%u detections in the first such frame", det->n_tags));
+}
+
+/* Counts the detections of @det whose id is not in the LUT (the family matches) and, the
+ * first time any is seen in a run, warns once naming the ids so far and their count. */
+static void
+note_unknown_ids (GstTagposePnp * self, const TagposeDetectionMeta * det)
+{
+  guint n = 0;
+  gchar *ids = NULL;
+  guint64 count = 0;
+
+  GST_OBJECT_LOCK (self);
+  for (guint i = 0; i < det->n_tags; i++)
+    if (tp_lut_find (self->lut, det->tags[i].id) == NULL) {
+      add_unknown_id_locked (self, det->tags[i].id);
+      n++;
+    }
+  self->n_unknown_detections += n;
+  if (n > 0 && !self->warned_unknown) {
+    ids = ids_to_string (self->unknown_ids);
+    count = self->n_unknown_detections;
+  }
+  GST_OBJECT_UNLOCK (self);
+  if (ids == NULL)
+    return;
+  self->warned_unknown = TRUE;
+  GST_ELEMENT_WARNING (self, STREAM, FAILED,
+      ("Detected tag ids not in the tag LUT %s: %s (%" G_GUINT64_FORMAT " detection%s so "
+          "far); they are ignored, the total is reported at end of stream",
+          self->lut_path_in_use, ids, count, count == 1 ? "" : "s"), (NULL));
+  g_free (ids);
 }
 
 static void
-solve_per_tag (GstTagposePnp * self, TpSolver solver, const TagposeDetectionMeta * det,
-    TagposePoseMeta * pose)
+solve_per_tag (GstTagposePnp * self, TpSolver solver, gdouble max_rms_px,
+    const TagposeDetectionMeta * det, TagposePoseMeta * pose)
 {
   guint i;
 
   g_array_set_size (self->tag_poses, 0);
   for (i = 0; i < det->n_tags; i++) {
     const TagposeTag *tag = &det->tags[i];
-    const TpLutTag *lut_tag = find_lut_tag (self, det, tag);
+    const TpLutTag *lut_tag = tp_lut_find (self->lut, tag->id);
     TagposeTagPose tag_pose;
-    TpTagPose tp;
+    TpTagPose tp = {.verdict = TP_POSE_NO_SOLUTION };
     GError *err = NULL;
 
     if (lut_tag == NULL) {
       pose->n_unknown++;
       continue;
     }
-    if (!tp_pnp_solve_tag (solver, &self->camera, lut_tag, tag->corners, &tp, &err)) {
+    if (!tp_pnp_solve_tag_full (solver, &self->camera, lut_tag, tag->corners, max_rms_px, &tp,
+            &err)) {
       GST_LOG_OBJECT (self, "tag %d: %s", tag->id, err->message);
       g_error_free (err);
+      count_verdict (self, solver, tp.verdict);
       pose->n_failed++;
       continue;
     }
+    count_verdict (self, solver, TP_POSE_VALID);
     tag_pose = (TagposeTagPose) {
       .tag_id = tag->id,
       .array_in_camera = tp.array_in_camera,
@@ -347,7 +514,7 @@ static void
 solve_joint (GstTagposePnp * self, TpSolver solver, const TpJointParams * params,
     const TagposeDetectionMeta * det, TagposePoseMeta * pose)
 {
-  TpJointPose joint;
+  TpJointPose joint = {.verdict = TP_POSE_NO_SOLUTION };
   GError *err = NULL;
   guint i;
 
@@ -360,7 +527,7 @@ solve_joint (GstTagposePnp * self, TpSolver solver, const TpJointParams * params
       .decision_margin = tag->decision_margin,
     };
 
-    if (find_lut_tag (self, det, tag) == NULL) {
+    if (tp_lut_find (self->lut, tag->id) == NULL) {
       pose->n_unknown++;
       continue;
     }
@@ -377,9 +544,11 @@ solve_joint (GstTagposePnp * self, TpSolver solver, const TpJointParams * params
           self->joint_detections->len, &joint, NULL, &err)) {
     GST_LOG_OBJECT (self, "joint solve: %s", err->message);
     g_error_free (err);
+    count_verdict (self, solver, joint.verdict);
     pose->n_failed = self->joint_detections->len;
     return;
   }
+  count_verdict (self, solver, TP_POSE_VALID);
   pose->joint_valid = TRUE;
   pose->joint = joint.array_in_camera;
   pose->joint_rms_px = joint.rms_px;
@@ -396,12 +565,14 @@ gst_tagpose_pnp_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
   TpJointParams joint_params;
   TpSolver solver;
   TpPnpMode mode;
+  gdouble max_rms_px;
 
   tp_joint_params_init (&joint_params);
   GST_OBJECT_LOCK (self);
   solver = self->solver;
   mode = self->mode;
   joint_params.reject_px = self->reject_px;
+  joint_params.max_rms_px = max_rms_px = self->max_rms_px;
   GST_OBJECT_UNLOCK (self);
 
   /* A second pnp in a chain replaces the first one's result rather than hiding behind it. */
@@ -421,13 +592,55 @@ gst_tagpose_pnp_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
     return GST_FLOW_OK;
   }
 
-  if (mode == TP_PNP_JOINT)
-    solve_joint (self, solver, &joint_params, det, pose);
-  else
-    solve_per_tag (self, solver, det, pose);
+  if (det->family != self->lut_family) {
+    note_family_mismatch (self, det);
+    pose->n_unknown = det->n_tags;
+  } else {
+    note_unknown_ids (self, det);
+    if (mode == TP_PNP_JOINT)
+      solve_joint (self, solver, &joint_params, det, pose);
+    else
+      solve_per_tag (self, solver, max_rms_px, det, pose);
+  }
   GST_LOG_OBJECT (self, "%u tags: %u poses, %u unknown, %u failed, joint %s", det->n_tags,
       pose->n_tag_poses, pose->n_unknown, pose->n_failed, pose->joint_valid ? "yes" : "no");
   return GST_FLOW_OK;
+}
+
+/* At EOS: the run's counts as a "tagpose-pnp-stats" element message, and a summary in the
+ * debug log at WARNING level when a solve was invalid or tags were not in the LUT. */
+static gboolean
+gst_tagpose_pnp_sink_event (GstBaseTransform * trans, GstEvent * event)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+
+  if (GST_EVENT_TYPE (event) == GST_EVENT_EOS && self->lut != NULL) {
+    GstStructure *st;
+    gchar *ids, *text;
+    guint64 solves = 0, valid = 0, family = 0, unknown = 0;
+
+    GST_OBJECT_LOCK (self);
+    st = stats_locked (self);
+    ids = ids_to_string (self->unknown_ids);
+    GST_OBJECT_UNLOCK (self);
+    gst_structure_get_uint64 (st, "solves", &solves);
+    gst_structure_get_uint64 (st, "valid", &valid);
+    gst_structure_get_uint64 (st, "family-mismatches", &family);
+    gst_structure_get_uint64 (st, "unknown-detections", &unknown);
+    text = gst_structure_to_string (st);
+    if (solves > valid || family > 0 || unknown > 0)
+      GST_WARNING_OBJECT (self, "end of stream: %" G_GUINT64_FORMAT " of %" G_GUINT64_FORMAT
+          " solves invalid, %" G_GUINT64_FORMAT " detections of another family, %"
+          G_GUINT64_FORMAT " detections of ids not in %s (%s): %s", solves - valid, solves,
+          family, unknown, self->lut_path_in_use, ids[0] ? ids : "none", text);
+    else
+      GST_INFO_OBJECT (self, "end of stream: %s", text);
+    g_free (text);
+    g_free (ids);
+    gst_element_post_message (GST_ELEMENT (self),
+        gst_message_new_element (GST_OBJECT (self), st));
+  }
+  return GST_BASE_TRANSFORM_CLASS (gst_tagpose_pnp_parent_class)->sink_event (trans, event);
 }
 
 static void
@@ -437,6 +650,8 @@ gst_tagpose_pnp_finalize (GObject * object)
 
   g_free (self->tag_lut_path);
   g_free (self->camera_path);
+  g_free (self->lut_path_in_use);
+  g_array_unref (self->unknown_ids);
   g_clear_pointer (&self->lut, tp_lut_free);
   g_array_unref (self->tag_poses);
   g_array_unref (self->joint_detections);
@@ -481,6 +696,17 @@ gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
           "Joint mode: a tag whose corner reprojection RMS exceeds this (px) and 5x the median "
           "is dropped and the pose solved again", 0.0, G_MAXDOUBLE, joint_defaults.reject_px,
           G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
+  g_object_class_install_property (gobject_class, PROP_MAX_RMS_PX,
+      g_param_spec_double ("max-rms-px", "Maximum reprojection RMS",
+          "A pose (per tag or joint) whose corner reprojection RMS exceeds this (px) is invalid "
+          "and counted as 'rms' in stats", 1e-6, G_MAXDOUBLE, joint_defaults.max_rms_px,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
+  g_object_class_install_property (gobject_class, PROP_STATS,
+      g_param_spec_boxed ("stats", "Statistics",
+          "Counts of this run (since READY -> PAUSED): solves, their verdicts per solver "
+          "(valid, no-solution, not-finite, behind-camera, rms), family mismatches, ids not "
+          "in the LUT; also posted as an element message at EOS", GST_TYPE_STRUCTURE,
+          G_PARAM_READABLE | G_PARAM_STATIC_STRINGS));
 
   gst_element_class_add_static_pad_template (element_class, &sink_template);
   gst_element_class_add_static_pad_template (element_class, &src_template);
@@ -493,6 +719,7 @@ gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
   trans_class->stop = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_stop);
   trans_class->set_caps = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_set_caps);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_transform_ip);
+  trans_class->sink_event = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_sink_event);
 
   gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_SOLVER, 0);
   gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_MODE, 0);
@@ -507,6 +734,8 @@ gst_tagpose_pnp_init (GstTagposePnp * self)
   self->solver = DEFAULT_SOLVER;
   self->mode = DEFAULT_MODE;
   self->reject_px = joint_defaults.reject_px;
+  self->max_rms_px = joint_defaults.max_rms_px;
+  self->unknown_ids = g_array_new (FALSE, FALSE, sizeof (gint));
   self->tag_poses = g_array_new (FALSE, FALSE, sizeof (TagposeTagPose));
   self->joint_detections = g_array_new (FALSE, FALSE, sizeof (TpDetection));
   /* Only metas change: work in place on the (possibly shallow-copied) buffer. */

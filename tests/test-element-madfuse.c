@@ -434,6 +434,52 @@ test_joint_passthrough (void **state)
   gst_buffer_unref (out);
 }
 
+/* Issue 10.5: a fused pose with z = inf was flagged valid. A tag pose that is not finite is an
+ * outlier, a joint pose that is not finite gives no fused pose, and neither reaches the moving
+ * average. */
+static void
+test_non_finite_never_valid (void **state)
+{
+  Fixture *fx = *state;
+  TagposeTagPose poses[N_SCATTER];
+  gboolean use[N_SCATTER];
+  double want[3];
+  GstBuffer *out;
+  TagposePoseMeta *meta;
+
+  g_object_set (fx->h->element, "window", 4, NULL);
+  make_scatter (poses);
+  poses[2].array_in_camera.t[2] = INFINITY;
+  poses[5].array_in_camera.R[0] = NAN;
+  for (guint i = 0; i < N_SCATTER; i++)
+    use[i] = i != 2 && i != 5 && i != OUTLIER;
+  mean_translation (poses, use, NULL, N_SCATTER, want);
+  out = push_tag_poses (fx->h, poses, N_SCATTER);
+  meta = get_done_meta (out);
+  assert_true (meta->fused_valid);
+  assert_int_equal (meta->fused_n_used, N_SCATTER - 3);
+  for (guint i = 0; i < N_SCATTER; i++)
+    assert_int_equal (meta->tag_poses[i].inlier, use[i]);
+  assert_translation_near (meta->fused.t, want, EXACT);
+  gst_buffer_unref (out);
+
+  /* Only non-finite tag poses, then a joint pose flagged valid at z = inf: invalid. */
+  out = push_tag_poses (fx->h, poses + 2, 1);
+  assert_false (get_done_meta (out)->fused_valid);
+  gst_buffer_unref (out);
+  out = push_joint (fx->h, TRUE, INFINITY, 0, 6, 0);
+  meta = get_done_meta (out);
+  assert_false (meta->fused_valid);
+  gst_buffer_unref (out);
+
+  /* The average still holds only the first frame's pose. */
+  out = push_tag_poses (fx->h, poses, N_SCATTER);
+  meta = get_done_meta (out);
+  assert_true (meta->fused_valid);
+  assert_translation_near (meta->fused.t, want, EXACT);
+  gst_buffer_unref (out);
+}
+
 static void
 test_min_tags (void **state)
 {
@@ -606,6 +652,7 @@ main (void)
     cmocka_unit_test_setup_teardown (test_window_rotation_average, setup, teardown),
     cmocka_unit_test_setup_teardown (test_window_reset_on_flush_and_change, setup, teardown),
     cmocka_unit_test_setup_teardown (test_joint_passthrough, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_non_finite_never_valid, setup, teardown),
     cmocka_unit_test_setup_teardown (test_min_tags, setup, teardown),
     cmocka_unit_test_setup_teardown (test_no_tags, setup, teardown),
     cmocka_unit_test_setup_teardown (test_no_pose_meta_warns_once, setup, teardown),

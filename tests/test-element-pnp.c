@@ -276,24 +276,209 @@ test_defaults (void **state)
   gst_object_unref (pnp);
 }
 
-/* Tags of another family than the LUT's are unknown, whatever their ids. */
+/* Prints @prefix and @st with cmocka's print_message. */
 static void
-test_other_family_unknown (void **state)
+print_stats (const char *prefix, const GstStructure *st)
+{
+  gchar *text = gst_structure_to_string (st);
+  print_message ("%s%s\n", prefix, text);
+  g_free (text);
+}
+
+/* The element's stats structure; free with gst_structure_free(). */
+static GstStructure *
+get_stats (GstElement * pnp)
+{
+  GstStructure *st = NULL;
+
+  g_object_get (pnp, "stats", &st, NULL);
+  assert_non_null (st);
+  assert_true (gst_structure_has_name (st, "tagpose-pnp-stats"));
+  return st;
+}
+
+static guint64
+stats_count (const GstStructure * st, const char *field)
+{
+  guint64 v = G_MAXUINT64;
+
+  if (!gst_structure_get_uint64 (st, field, &v))
+    fail_msg ("stats have no field %s: %s", field, gst_structure_to_string (st));
+  return v;
+}
+
+/* Pops the one warning on @bus and checks its code and that its message contains each of
+ * the NULL-terminated strings; fails if there is none or more than one. */
+static void
+assert_one_warning (GstBus * bus, GQuark domain, gint code, ...)
+{
+  GstMessage *msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING);
+  GError *err = NULL;
+  va_list ap;
+  const char *needle;
+
+  assert_non_null (msg);
+  gst_message_parse_warning (msg, &err, NULL);
+  print_message ("warning: %s\n", err->message);
+  assert_true (err->domain == domain);
+  assert_int_equal (err->code, code);
+  va_start (ap, code);
+  while ((needle = va_arg (ap, const char *)) != NULL)
+    if (strstr (err->message, needle) == NULL)
+      fail_msg ("warning \"%s\" does not name \"%s\"", err->message, needle);
+  va_end (ap);
+  g_error_free (err);
+  gst_message_unref (msg);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING));
+}
+
+/* Issue 10.7: detections of another family than the LUT's left every row empty without a word.
+ * They are unknown, whatever their ids, and one warning per run names both families and the
+ * LUT; the stats count them. */
+static void
+test_other_family_warns_once (void **state)
 {
   Fixture *fx = *state;
   const char *modes[] = { "per-tag", "joint" };
 
   for (guint m = 0; m < G_N_ELEMENTS (modes); m++) {
     GstHarness *h = new_harness (fx, "sqpnp", modes[m], fx->cam.width, fx->cam.height);
-    GstBuffer *out = push_detections (fx, h, "tag25h9", fx->tags, fx->n_tags);
-    TagposePoseMeta *meta = gst_buffer_get_tagpose_pose_meta (out);
+    GstStructure *st;
 
-    assert_non_null (meta);
-    assert_int_equal (meta->n_unknown, fx->n_tags);
+    for (int run = 0; run < 2; run++) {
+      for (int frame = 0; frame < 3; frame++) {
+        GstBuffer *out = push_detections (fx, h, "tag25h9", fx->tags, fx->n_tags);
+        TagposePoseMeta *meta = gst_buffer_get_tagpose_pose_meta (out);
+
+        assert_non_null (meta);
+        assert_int_equal (meta->n_unknown, fx->n_tags);
+        assert_int_equal (meta->n_failed, 0);
+        assert_int_equal (meta->n_tag_poses, 0);
+        assert_false (meta->joint_valid);
+        gst_buffer_unref (out);
+      }
+      assert_one_warning (fx->bus, GST_STREAM_ERROR, GST_STREAM_ERROR_WRONG_TYPE, "tag25h9",
+          "tag36h11", fx->lut_path, NULL);
+      st = get_stats (h->element);
+      assert_true (stats_count (st, "family-mismatches") == 3 * fx->n_tags);
+      assert_true (stats_count (st, "solves") == 0);
+      assert_true (stats_count (st, "unknown-detections") == 0);
+      gst_structure_free (st);
+      /* A new run (READY -> PAUSED) warns again, once. */
+      assert_int_equal (gst_element_set_state (h->element, GST_STATE_READY),
+          GST_STATE_CHANGE_SUCCESS);
+      assert_int_not_equal (gst_element_set_state (h->element, GST_STATE_PLAYING),
+          GST_STATE_CHANGE_FAILURE);
+    }
+    gst_harness_teardown (h);
+  }
+}
+
+/* Issue 10.7: ids not in the LUT were reported only at LOG level. The first frame with one
+ * posts one warning naming the ids so far and their count; later ones add to the set and the
+ * count silently; EOS posts the stats with all of them. */
+static void
+test_unknown_ids_warn_once (void **state)
+{
+  Fixture *fx = *state;
+  const char *modes[] = { "per-tag", "joint" };
+
+  for (guint m = 0; m < G_N_ELEMENTS (modes); m++) {
+    GstHarness *h = new_harness (fx, "sqpnp", modes[m], fx->cam.width, fx->cam.height);
+    TagposeTag tags[G_N_ELEMENTS (fx->tags) + 2];
+    guint n = tags_with_unknown (fx, tags);   /* 586 first */
+    GstStructure *st;
+    GstMessage *msg;
+    const GValue *ids;
+
+    gst_buffer_unref (push_detections (fx, h, "tag36h11", fx->tags, fx->n_tags));
+    assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
+    gst_buffer_unref (push_detections (fx, h, "tag36h11", tags, n));
+    assert_one_warning (fx->bus, GST_STREAM_ERROR, GST_STREAM_ERROR_FAILED, "586",
+        "(1 detection so far)", fx->lut_path, NULL);
+    tags[n] = tags[0];
+    tags[n].id = 600;
+    gst_buffer_unref (push_detections (fx, h, "tag36h11", tags, n + 1));
+    gst_buffer_unref (push_detections (fx, h, "tag36h11", tags + n, 1));
+    assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
+
+    assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+    msg = gst_bus_pop_filtered (fx->bus, GST_MESSAGE_ELEMENT);
+    assert_non_null (msg);
+    st = (GstStructure *) gst_message_get_structure (msg);
+    assert_true (gst_structure_has_name (st, "tagpose-pnp-stats"));
+    print_stats ("", st);
+    assert_true (stats_count (st, "unknown-detections") == 4);
+    ids = gst_structure_get_value (st, "unknown-ids");
+    assert_int_equal (gst_value_array_get_size (ids), 2);
+    assert_int_equal (g_value_get_int (gst_value_array_get_value (ids, 0)), 586);
+    assert_int_equal (g_value_get_int (gst_value_array_get_value (ids, 1)), 600);
+    /* Every frame but the last (only the unknown tag) is one joint solve or n_tags tag solves. */
+    assert_true (stats_count (st, "solves") == (m == 0 ? 3 * fx->n_tags : 3));
+    assert_true (stats_count (st, "valid") == stats_count (st, "solves"));
+    assert_true (stats_count (st, "sqpnp-valid") == stats_count (st, "solves"));
+    gst_message_unref (msg);
+    assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
+    gst_harness_teardown (h);
+  }
+}
+
+/* max-rms-px: a solve whose pose reprojects worse than the bound is invalid and counted as
+ * 'rms' per solver; the default (10 px) keeps the noise-free poses. */
+static void
+test_max_rms_px (void **state)
+{
+  Fixture *fx = *state;
+  const char *modes[] = { "per-tag", "joint" };
+  TagposeTag tags[G_N_ELEMENTS (fx->tags)];
+  GParamSpecDouble *spec;
+  gdouble max_rms;
+
+  memcpy (tags, fx->tags, fx->n_tags * sizeof (TagposeTag));
+  for (guint i = 0; i < fx->n_tags; i++)
+    tags[i].corners[i % 4][0] += 0.05;   /* RMS of a tag about 0.025 px */
+  for (guint m = 0; m < G_N_ELEMENTS (modes); m++) {
+    GstHarness *h = new_harness (fx, "ippe", modes[m], fx->cam.width, fx->cam.height);
+    GstBuffer *out;
+    TagposePoseMeta *meta;
+    GstStructure *st;
+
+    spec = G_PARAM_SPEC_DOUBLE (g_object_class_find_property (G_OBJECT_GET_CLASS
+            (h->element), "max-rms-px"));
+    g_object_get (h->element, "max-rms-px", &max_rms, NULL);
+    assert_true (max_rms == TP_PNP_DEFAULT_MAX_RMS_PX && spec->minimum > 0);
+    out = push_detections (fx, h, "tag36h11", tags, fx->n_tags);
+    meta = gst_buffer_get_tagpose_pose_meta (out);
     assert_int_equal (meta->n_failed, 0);
+    assert_true (m == 0 ? meta->n_tag_poses == fx->n_tags : meta->joint_valid);
+    gst_buffer_unref (out);
+
+    g_object_set (h->element, "max-rms-px", 1e-3, NULL);
+    out = push_detections (fx, h, "tag36h11", tags, fx->n_tags);
+    meta = gst_buffer_get_tagpose_pose_meta (out);
+    assert_int_equal (meta->n_failed, fx->n_tags);
     assert_int_equal (meta->n_tag_poses, 0);
     assert_false (meta->joint_valid);
     gst_buffer_unref (out);
+
+    st = get_stats (h->element);
+    print_stats ("", st);
+    if (m == 0) {
+      assert_true (stats_count (st, "ippe-valid") == fx->n_tags);
+      assert_true (stats_count (st, "ippe-rms") == fx->n_tags);
+      assert_true (stats_count (st, "solves") == 2 * fx->n_tags);
+    } else {
+      assert_true (stats_count (st, "ippe-valid") == 1);
+      assert_true (stats_count (st, "ippe-rms") == 1);
+      assert_true (stats_count (st, "solves") == 2);
+    }
+    assert_true (stats_count (st, "rms") == stats_count (st, "ippe-rms"));
+    assert_true (stats_count (st, "behind-camera") == 0);
+    assert_true (stats_count (st, "not-finite") == 0);
+    assert_true (stats_count (st, "no-solution") == 0);
+    assert_false (gst_structure_has_field (st, "sqpnp-valid"));
+    gst_structure_free (st);
+    assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
     gst_harness_teardown (h);
   }
 }
@@ -601,7 +786,9 @@ main (void)
   const struct CMUnitTest tests[] = {
     cmocka_unit_test (test_defaults),
     cmocka_unit_test_setup_teardown (test_all_solvers, setup, teardown),
-    cmocka_unit_test_setup_teardown (test_other_family_unknown, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_other_family_warns_once, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_unknown_ids_warn_once, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_max_rms_px, setup, teardown),
     cmocka_unit_test_setup_teardown (test_joint_rejects_bad_tag, setup, teardown),
     cmocka_unit_test_setup_teardown (test_empty_and_missing_detections, setup, teardown),
     cmocka_unit_test_setup_teardown (test_pixels_untouched, setup, teardown),

@@ -337,6 +337,116 @@ test_weights_center (void **state)
   assert_true (fabs (fused.array_in_camera.t[0] - 101.0 / 3.0) < 1e-13);
 }
 
+/* Four tags a few micrometres apart at centres 0.3-1.2 optical-centre radii away (d² >= 0.09),
+ * fused with @params. */
+static void
+fuse_four (const TpFusionParams *params, TpFusedPose *fused)
+{
+  static const double um[4][3] = { {1, -2, 3}, {-2, 1, -1}, {3, 2, 0}, {0, -1, 2} };
+  static const double centre[4][2] = { {1.3, 1}, {1, 0.5}, {2.2, 1}, {0.4, 1.4} };
+  TpTagPose tags[4];
+  TpPose p;
+
+  for (int i = 0; i < 4; i++) {
+    tp_pose_from_xyz_euler_deg (0.5 + um[i][0] * 1e-3, -0.3 + um[i][1] * 1e-3,
+        73.173 + um[i][2] * 1e-3, 0.2 * i, -0.1, 1.0, &p);
+    tag_at (&tags[i], i, &p);
+    tags[i].center_px[0] = centre[i][0] * params->cx;
+    tags[i].center_px[1] = centre[i][1] * params->cy;
+    tags[i].weight = params->weighting == TP_WEIGHT_LUT ? (i + 1) * params->center_wmax : 1.0;
+  }
+  tp_fuse (params, tags, 4, fused, NULL);
+}
+
+/* Issue 10.5: extreme weights (center-m = 1e308, LUT weights of 1e308) overflowed the weighted
+ * sums to a valid pose with z = inf. Only the weights' ratios matter: the pose must be finite
+ * and equal (1e-9 mm, 1e-12 rad) to one with moderate weights of the same ratios. */
+static void
+test_extreme_weights (void **state)
+{
+  TpFusionParams params;
+  TpFusedPose want, got;
+  /* {m, w_max} pairs giving the same ratios: m·d² alone (w_max 0), and all floored at 1e-3
+   * (every d² >= 0.09, so m <= -1e6 leaves only the floor). */
+  const double cases[][4] = {
+    { 1.0, 0.0, 1e308, 0.0 },
+    { 1.0, 0.0, G_MAXDOUBLE, 0.0 },
+    { -1e6, 1.0, -1e308, 1.0 },
+    { -1e6, 1.0, -G_MAXDOUBLE, 1e6 },
+  };
+
+  tp_fusion_params_init (&params);
+  params.mad_threshold = 0.0;
+  params.cx = 1224.0;
+  params.cy = 1024.0;
+  params.weighting = TP_WEIGHT_CENTER;
+  for (guint c = 0; c < G_N_ELEMENTS (cases); c++) {
+    params.center_m = cases[c][0];
+    params.center_wmax = cases[c][1];
+    fuse_four (&params, &want);
+    params.center_m = cases[c][2];
+    params.center_wmax = cases[c][3];
+    fuse_four (&params, &got);
+    assert_true (want.valid && got.valid);
+    for (int k = 0; k < 3; k++) {
+      assert_true (isfinite (got.array_in_camera.t[k]));
+      assert_double_near (got.array_in_camera.t[k], want.array_in_camera.t[k], 1e-9);
+    }
+    assert_true (tp_rot_angle_between (got.array_in_camera.R, want.array_in_camera.R) < 1e-12);
+  }
+  /* The floored case is the plain mean. */
+  params.weighting = TP_WEIGHT_NONE;
+  fuse_four (&params, &want);
+  for (int k = 0; k < 3; k++)
+    assert_double_near (got.array_in_camera.t[k], want.array_in_camera.t[k], 1e-12);
+
+  /* LUT weights 1, 2, 3, 4 against 4e307 times as much (finite, their sum overflows). */
+  params.weighting = TP_WEIGHT_LUT;
+  params.center_wmax = 1.0;
+  fuse_four (&params, &want);
+  params.center_wmax = 4e307;
+  fuse_four (&params, &got);
+  assert_true (got.valid);
+  for (int k = 0; k < 3; k++)
+    assert_double_near (got.array_in_camera.t[k], want.array_in_camera.t[k], 1e-9);
+  assert_true (tp_rot_angle_between (got.array_in_camera.R, want.array_in_camera.R) < 1e-12);
+}
+
+/* A tag pose with a NaN or infinite entry is an outlier, never part of the mean; a fused pose
+ * that is not finite is never valid. */
+static void
+test_non_finite_poses (void **state)
+{
+  TpFusionParams params;
+  TpTagPose tags[5];
+  TpFusedPose fused;
+  gboolean inlier[5];
+  TpPose p;
+
+  tp_fusion_params_init (&params);
+  tp_pose_from_xyz_euler_deg (1, 2, 40, 0, 0, 0, &p);
+  for (int i = 0; i < 5; i++)
+    tag_at (&tags[i], i, &p);
+  tags[1].array_in_camera.t[2] = INFINITY;
+  tags[3].array_in_camera.R[4] = NAN;
+  for (int mad = 0; mad < 2; mad++) {
+    params.mad_threshold = mad ? 3.0 : 0.0;
+    tp_fuse (&params, tags, 5, &fused, inlier);
+    assert_true (fused.valid);
+    assert_int_equal (fused.n_used, 3);
+    assert_int_equal (fused.n_rejected, 2);
+    for (int i = 0; i < 5; i++)
+      assert_int_equal (inlier[i], i != 1 && i != 3);
+    assert_double_near (fused.array_in_camera.t[2], 40.0, 1e-12);
+  }
+  /* Only non-finite poses: no pose. */
+  tp_fuse (&params, tags + 1, 1, &fused, inlier);
+  assert_false (fused.valid);
+  assert_false (inlier[0]);
+  for (int k = 0; k < 3; k++)
+    assert_true (isfinite (fused.array_in_camera.t[k]));
+}
+
 static void
 test_min_tags_and_empty (void **state)
 {
@@ -563,6 +673,8 @@ main (void)
     cmocka_unit_test (test_two_tags_never_rejected),
     cmocka_unit_test (test_weights_lut),
     cmocka_unit_test (test_weights_center),
+    cmocka_unit_test (test_extreme_weights),
+    cmocka_unit_test (test_non_finite_poses),
     cmocka_unit_test (test_min_tags_and_empty),
     cmocka_unit_test (test_rot_mean_identical_and_equal_weights),
     cmocka_unit_test (test_rot_mean_balances),

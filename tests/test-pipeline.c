@@ -187,6 +187,93 @@ worst_errors (const char *csv, double worst[6])
   g_array_unref (rows);
 }
 
+/* Prints @prefix and @st with cmocka's print_message. */
+static void
+print_stats (const char *prefix, const GstStructure *st)
+{
+  gchar *text = gst_structure_to_string (st);
+  print_message ("%s%s\n", prefix, text);
+  g_free (text);
+}
+
+/* What a pipeline run left: the warnings on the bus (their messages), and the stats of the
+ * element named "pnp" at EOS. */
+typedef struct {
+  GPtrArray *warnings;   /* gchar * */
+  GstStructure *stats;   /* pnp's "tagpose-pnp-stats" element message */
+} RunResult;
+
+static void
+run_result_clear (RunResult *r)
+{
+  g_ptr_array_unref (r->warnings);
+  if (r->stats)
+    gst_structure_free (r->stats);
+}
+
+static guint64
+stats_count (const GstStructure *st, const char *field)
+{
+  guint64 v = G_MAXUINT64;
+  if (st == NULL || !gst_structure_get_uint64 (st, field, &v))
+    fail_msg ("pnp stats lack %s", field);
+  return v;
+}
+
+/* Runs the pipeline @desc to EOS, with @probe (may be NULL) on the src pad of the element
+ * named "det"; fails the test on an error or a hang. */
+static void
+run_pipeline (const char *desc, GstPadProbeCallback probe, gpointer probe_data, RunResult *res)
+{
+  GError *error = NULL;
+  GstElement *pipe = gst_parse_launch (desc, &error);
+  assert_ok (pipe != NULL && error == NULL, error);
+
+  res->warnings = g_ptr_array_new_with_free_func (g_free);
+  res->stats = NULL;
+  if (probe != NULL) {
+    GstElement *det = gst_bin_get_by_name (GST_BIN (pipe), "det");
+    GstPad *pad = gst_element_get_static_pad (det, "src");
+    gst_pad_add_probe (pad, GST_PAD_PROBE_TYPE_BUFFER, probe, probe_data, NULL);
+    gst_object_unref (pad);
+    gst_object_unref (det);
+  }
+
+  assert_int_not_equal (gst_element_set_state (pipe, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
+  GstBus *bus = gst_element_get_bus (pipe);
+  GstMessage *msg;
+  for (;;) {
+    msg = gst_bus_timed_pop_filtered (bus, TP_TEST_HANG_GUARD_S * GST_SECOND,
+        GST_MESSAGE_EOS | GST_MESSAGE_ERROR | GST_MESSAGE_WARNING | GST_MESSAGE_ELEMENT);
+    if (msg == NULL || GST_MESSAGE_TYPE (msg) == GST_MESSAGE_EOS)
+      break;
+    if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR) {
+      gst_message_parse_error (msg, &error, NULL);
+      break;
+    }
+    if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_WARNING) {
+      GError *w = NULL;
+      gst_message_parse_warning (msg, &w, NULL);
+      g_ptr_array_add (res->warnings, g_strdup (w->message));
+      g_error_free (w);
+    } else if (gst_message_has_name (msg, "tagpose-pnp-stats") && res->stats == NULL) {
+      res->stats = gst_structure_copy (gst_message_get_structure (msg));
+    }
+    gst_message_unref (msg);
+  }
+  /* Stopped before any failure, so that the next test does not run beside it. */
+  gst_element_set_state (pipe, GST_STATE_NULL);
+  gst_object_unref (pipe);
+  gst_object_unref (bus);
+  if (msg == NULL)
+    fail_msg ("pipeline hung: no EOS in %d s", TP_TEST_HANG_GUARD_S);
+  gst_message_unref (msg);
+  if (error != NULL)
+    fail_msg ("pipeline error: %s", error->message);
+  if (res->stats == NULL)
+    fail_msg ("pnp posted no stats at EOS");
+}
+
 /* Runs the pipeline for one solver and mode and scores it against @lim, in the test and with
  * tagpose-score. */
 static void
@@ -200,31 +287,18 @@ run_and_score (const Limits *lim)
       "! pnp tag-lut=\"%s\" camera=\"%s\" solver=%s mode=%s ! madfuse "
       "! posesink location=\"%s\"",
       fx.dir, N_FRAMES - 1, fx.lut_path, fx.camera_path, lim->solver, lim->mode, csv);
-  GstElement *pipe = gst_parse_launch (desc, &error);
-  assert_ok (pipe != NULL && error == NULL, error);
-
   ProbeData pd = { 0 };
-  GstElement *det = gst_bin_get_by_name (GST_BIN (pipe), "det");
-  GstPad *pad = gst_element_get_static_pad (det, "src");
-  gst_pad_add_probe (pad, GST_PAD_PROBE_TYPE_BUFFER, check_tags_probe, &pd, NULL);
-  gst_object_unref (pad);
-  gst_object_unref (det);
+  RunResult res;
 
-  assert_int_not_equal (gst_element_set_state (pipe, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
-  GstBus *bus = gst_element_get_bus (pipe);
-  GstMessage *msg = gst_bus_timed_pop_filtered (bus, TP_TEST_HANG_GUARD_S * GST_SECOND,
-      GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
-  if (msg != NULL && GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR)
-    gst_message_parse_error (msg, &error, NULL);
-  /* Stopped before any failure, so that the next test does not run beside it. */
-  gst_element_set_state (pipe, GST_STATE_NULL);
-  gst_object_unref (pipe);
-  gst_object_unref (bus);
-  if (msg == NULL)
-    fail_msg ("pipeline hung: no EOS in %d s", TP_TEST_HANG_GUARD_S);
-  gst_message_unref (msg);
-  if (error != NULL)
-    fail_msg ("pipeline error: %s", error->message);
+  run_pipeline (desc, check_tags_probe, &pd, &res);
+  /* Every solve on these frames is valid (the check refuses none), nothing is unknown. */
+  print_stats ("pnp stats: ", res.stats);
+  assert_true (stats_count (res.stats, "solves") >= N_FRAMES);
+  assert_true (stats_count (res.stats, "valid") == stats_count (res.stats, "solves"));
+  assert_true (stats_count (res.stats, "family-mismatches") == 0);
+  assert_true (stats_count (res.stats, "unknown-detections") == 0);
+  assert_int_equal (res.warnings->len, 0);
+  run_result_clear (&res);
 
   /* No tag cut by the border may reach pnp. */
   assert_int_equal (pd.frame, N_FRAMES);
@@ -321,6 +395,118 @@ PIPELINE_TEST (test_per_tag_ippe, "ippe", "per-tag")
 PIPELINE_TEST (test_per_tag_ippe_square, "ippe-square", "per-tag")
 PIPELINE_TEST (test_per_tag_iterative, "iterative", "per-tag")
 
+/* Renders one frame at @pose into its own directory under the fixture's; returns the frame's
+ * location pattern (g_free). */
+static char *
+render_one (const char *name, const TpPose *pose)
+{
+  GError *error = NULL;
+  TpRenderParams rp;
+  char *dir = g_build_filename (fx.dir, name, NULL);
+  char *path = g_build_filename (dir, "frame-00000.png", NULL);
+  guint8 *img = g_malloc ((gsize) fx.cam.width * fx.cam.height);
+
+  assert_int_equal (g_mkdir_with_parents (dir, 0700), 0);
+  tp_render_params_init (&rp);
+  rp.noise_sigma = 2.0;
+  rp.seed = 77;
+  assert_ok (tp_render (fx.lut, &fx.cam, pose, &rp, img, fx.cam.width, &error), error);
+  assert_ok (tp_write_png_gray8 (path, img, fx.cam.width, fx.cam.height, fx.cam.width, &error),
+      error);
+  g_free (img);
+  g_free (path);
+  path = g_build_filename (dir, "frame-%05d.png", NULL);
+  g_free (dir);
+  return path;
+}
+
+/* The one pose row of @csv. */
+static TpPoseRow
+one_row (const char *csv)
+{
+  GError *error = NULL;
+  GArray *rows = tp_pose_csv_load (csv, &error);
+  TpPoseRow row;
+
+  assert_ok (rows != NULL, error);
+  assert_int_equal (rows->len, 1);
+  row = g_array_index (rows, TpPoseRow, 0);
+  g_array_unref (rows);
+  return row;
+}
+
+/* Issue 10.6: solver=epnp mode=joint on the array seen head-on at home gave z = 289 198 mm
+ * flagged valid, with an RMS as small as the right solution's (OpenCV's EPnP on coplanar
+ * points). Now EPnP (its planar form) is as right as SQPnP on that frame, with its own RMS. */
+static void
+test_head_on_epnp (void **state)
+{
+  TpPose home;
+  tp_pose_from_xyz_euler_deg (0, 0, TP_H811_HOME_DISTANCE_MM, 0, 0, 0, &home);
+  char *location = render_one ("head-on", &home);
+  const char *solvers[] = { "epnp", "sqpnp" };
+
+  for (guint s = 0; s < G_N_ELEMENTS (solvers); s++) {
+    char *csv = g_strdup_printf ("%s/head-on-%s.csv", fx.dir, solvers[s]);
+    char *desc = g_strdup_printf ("multifilesrc location=\"%s\" index=0 stop-index=0 "
+        "caps=image/png,framerate=10/1 ! pngdec ! video/x-raw,format=GRAY8 "
+        "! apriltagdetect quad-decimate=2 nthreads=2 "
+        "! pnp tag-lut=\"%s\" camera=\"%s\" solver=%s mode=joint ! madfuse "
+        "! posesink location=\"%s\"", location, fx.lut_path, fx.camera_path, solvers[s], csv);
+    RunResult res;
+    char *field = g_strdup_printf ("%s-valid", solvers[s]);
+
+    run_pipeline (desc, NULL, NULL, &res);
+    print_message ("head-on %s:\n", solvers[s]);
+    print_stats ("", res.stats);
+    assert_true (stats_count (res.stats, "solves") == 1);
+    assert_true (stats_count (res.stats, field) == 1);
+    TpPoseRow row = one_row (csv);
+    double t[3], e[3];
+    assert_true (row.valid);
+    tp_pose_to_xyz_euler_deg (&row.pose, t, e);
+    print_message ("head-on %s: x %.6f y %.6f z %.6f mm, rms %.4f px\n", solvers[s], t[0], t[1],
+        t[2], row.rms_px);
+    /* The solver's joint limits on the random frames; the RMS is that of a right pose. */
+    const Limits *lim = find_limits (solvers[s], "joint");
+    assert_true (fabs (t[0]) * 1e3 < lim->max[0] && fabs (t[1]) * 1e3 < lim->max[1]);
+    assert_true (fabs (t[2] - TP_H811_HOME_DISTANCE_MM) * 1e3 < lim->max[2]);
+    assert_true (row.rms_px < 0.1);
+    run_result_clear (&res);
+    g_free (field);
+    g_free (desc);
+    g_free (csv);
+  }
+  g_free (location);
+}
+
+/* Issue 10.7: apriltagdetect's family differing from the LUT's left every row empty with no
+ * message even at GST_DEBUG=2. Now pnp posts exactly one warning naming both families and the
+ * LUT, and its stats count the mismatch. */
+static void
+test_family_mismatch_warns (void **state)
+{
+  char *csv = g_strdup_printf ("%s/family.csv", fx.dir);
+  char *desc = g_strdup_printf ("multifilesrc location=\"%s/frame-%%05d.png\" index=0 stop-index=1 "
+      "caps=image/png,framerate=10/1 ! pngdec ! video/x-raw,format=GRAY8 "
+      "! apriltagdetect family=tag16h5 quad-decimate=2 nthreads=2 "
+      "! pnp tag-lut=\"%s\" camera=\"%s\" solver=sqpnp ! madfuse "
+      "! posesink location=\"%s\"", fx.dir, fx.lut_path, fx.camera_path, csv);
+  RunResult res;
+
+  run_pipeline (desc, NULL, NULL, &res);
+  assert_int_equal (res.warnings->len, 1);
+  const char *w = g_ptr_array_index (res.warnings, 0);
+  print_message ("warning: %s\n", w);
+  assert_non_null (strstr (w, "tag16h5"));
+  assert_non_null (strstr (w, "tag36h11"));
+  assert_non_null (strstr (w, fx.lut_path));
+  assert_true (stats_count (res.stats, "solves") == 0);
+  run_result_clear (&res);
+  g_free (desc);
+  g_free (csv);
+}
+
 int
 main (void)
 {
@@ -338,6 +524,8 @@ main (void)
     cmocka_unit_test (test_per_tag_ippe),
     cmocka_unit_test (test_per_tag_ippe_square),
     cmocka_unit_test (test_per_tag_iterative),
+    cmocka_unit_test (test_head_on_epnp),
+    cmocka_unit_test (test_family_mismatch_warns),
   };
   return cmocka_run_group_tests (tests, setup_frames, teardown_frames);
 }

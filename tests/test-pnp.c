@@ -117,16 +117,13 @@ typedef struct {
   double dt_nm, dr_udeg, rms_px, fraction;
 } ExactBound;
 
-/* Every solver recovers exact poses to under a nanometre and a few µdeg, except EPnP. OpenCV's
- * EPnP has no planar case: on coplanar points its control-point basis is singular and the
- * result hangs on rounding. Per tag (4 corners of a square) most views come out within 1 nm,
- * some are off by micrometres to millimetres (about 2 % of views at rz ±20°, half when tags
- * are turned by 90°); over the array it gets the scale wrong by tens of µm (29 µm max here)
- * while its rotation stays exact. */
+/* Every solver recovers exact poses to under a nanometre and a few µdeg. (OpenCV's EPnP, which
+ * has no planar case, was off by up to 29 µm over the array and by micrometres to millimetres
+ * on some tags; `epnp` now runs EPnP's planar form on coplanar points, docs/SOLVERS.md.) */
 static const ExactBound exact_per_tag[TP_SOLVER_COUNT] = {
   [TP_SOLVER_APRILTAG] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_SQPNP] = { 1, 10, 1e-5, 1 },
-  [TP_SOLVER_EPNP] = { 1, 10, 1e-4, 0.8 },
+  [TP_SOLVER_EPNP] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_IPPE] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_IPPE_SQUARE] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_ITERATIVE] = { 1, 10, 1e-5, 1 },
@@ -134,7 +131,7 @@ static const ExactBound exact_per_tag[TP_SOLVER_COUNT] = {
 static const ExactBound exact_joint[TP_SOLVER_COUNT] = {
   [TP_SOLVER_APRILTAG] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_SQPNP] = { 1, 10, 1e-5, 1 },
-  [TP_SOLVER_EPNP] = { 1e5, 1, 1.0, 1 },
+  [TP_SOLVER_EPNP] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_IPPE] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_IPPE_SQUARE] = { 1, 10, 1e-5, 1 },
   [TP_SOLVER_ITERATIVE] = { 1, 10, 1e-5, 1 },
@@ -335,11 +332,12 @@ typedef struct {
 
 /* Measured over 200 random poses (about 6 tags each): x 0.091 y 0.087 z 1.98 µm, rx 21 ry 16
  * rz 1.07 mdeg for the optimal solvers (apriltag = orthogonal iteration, SQPnP, iterative LM);
- * IPPE on all points (homography, no refinement) ~1.4× worse; EPnP off by millimetres in z. */
+ * IPPE on all points (homography, no refinement) ~1.4× worse; EPnP (planar form) x 0.105
+ * y 0.098 z 2.48 µm, rx 25.2 ry 21.0 rz 1.16 mdeg. (OpenCV's EPnP: 2.7 mm RMS in z.) */
 static const NoiseBudget noise_joint_budget[TP_SOLVER_COUNT] = {
   [TP_SOLVER_APRILTAG] = { { 0.12, 0.12, 2.5, 25, 25, 1.3 } },
   [TP_SOLVER_SQPNP] = { { 0.12, 0.12, 2.5, 25, 25, 1.3 } },
-  [TP_SOLVER_EPNP] = { { 45, 45, 4000, 35, 35, 1.6 } },
+  [TP_SOLVER_EPNP] = { { 0.14, 0.13, 3.2, 32, 28, 1.5 } },
   [TP_SOLVER_IPPE] = { { 0.16, 0.16, 3.5, 45, 45, 1.6 } },
   [TP_SOLVER_IPPE_SQUARE] = { { 0.16, 0.16, 3.5, 45, 45, 1.6 } },
   [TP_SOLVER_ITERATIVE] = { { 0.12, 0.12, 2.5, 25, 25, 1.3 } },
@@ -376,7 +374,7 @@ test_noise_joint (void **state)
   tp_joint_params_init (&params);
   for (int s = 0; s < TP_SOLVER_COUNT; s++) {
     double sq[6] = { 0 };
-    int n_rejected = 0;
+    int n_rejected = 0, n_valid = 0, n_invalid[TP_POSE_VERDICT_COUNT] = { 0 };
     GRand *rng = g_rand_new_with_seed (11);
     for (int k = 0; k < NOISE_TRIALS; k++) {
       TpPose truth;
@@ -384,7 +382,12 @@ test_noise_joint (void **state)
       double e[6];
       random_pose (rng, &truth);
       int n = synth_detections (f, &f->cam, &truth, NOISE_PX, rng, dets);
-      assert_true (tp_pnp_solve_joint (s, &f->cam, f->lut, &params, dets, n, &jp, NULL, NULL));
+      if (!tp_pnp_solve_joint (s, &f->cam, f->lut, &params, dets, n, &jp, NULL, NULL)) {
+        n_invalid[jp.verdict]++;
+        continue;
+      }
+      assert_int_equal (jp.verdict, TP_POSE_VALID);
+      n_valid++;
       n_rejected += jp.n_rejected;
       pose_error_axes (&jp.array_in_camera, &truth, e);
       for (int i = 0; i < 6; i++)
@@ -401,11 +404,15 @@ test_noise_joint (void **state)
     }
     g_rand_free (rng);
     for (int i = 0; i < 6; i++)
-      sq[i] = sqrt (sq[i] / NOISE_TRIALS) * 1e3;
+      sq[i] = sqrt (sq[i] / n_valid) * 1e3;
     print_message ("noise joint   %-12s rms x %6.3f y %6.3f z %7.3f um  rx %6.2f ry %6.2f "
-        "rz %5.2f mdeg  (%d rejected)\n", tp_solver_name (s), sq[0], sq[1], sq[2], sq[3],
-        sq[4], sq[5], n_rejected);
+        "rz %5.2f mdeg  (%d rejected; %d valid, invalid: %d rms, %d behind, %d not finite)\n",
+        tp_solver_name (s), sq[0], sq[1], sq[2], sq[3], sq[4], sq[5], n_rejected, n_valid,
+        n_invalid[TP_POSE_RMS_TOO_LARGE], n_invalid[TP_POSE_BEHIND_CAMERA],
+        n_invalid[TP_POSE_NOT_FINITE]);
     assert_int_equal (n_rejected, 0);
+    /* No solver's pose is refused (OpenCV's EPnP had 5 of 200 at hundreds of px RMS). */
+    assert_int_equal (n_valid, NOISE_TRIALS);
     for (int i = 0; i < 6; i++)
       assert_true (sq[i] < noise_joint_budget[s].e[i]);
   }
@@ -418,11 +425,12 @@ test_noise_joint (void **state)
  * Measured over 50 poses (295 tags): SQPnP and iterative x 0.66 y 0.65 z 14.6 µm, rx 135 ry 134
  * rz 8.0 mdeg; IPPE(-square) ~10 % worse; libapriltag 2–2.7× worse, because its 50 orthogonal
  * iterations stop far from convergence with this long lens (our own OI on one tag matches
- * SQPnP); EPnP ~30× worse in z. */
+ * SQPnP); EPnP (planar form) x 0.70 y 0.65 z 16.6 µm, rx 166 ry 148 rz 8.7 mdeg, like IPPE
+ * (OpenCV's EPnP was ~30x worse in z). */
 static const NoiseBudget noise_tag_budget[TP_SOLVER_COUNT] = {
   [TP_SOLVER_APRILTAG] = { { 1.8, 2.0, 50, 420, 420, 21 } },
   [TP_SOLVER_SQPNP] = { { 0.85, 0.85, 19, 175, 175, 10 } },
-  [TP_SOLVER_EPNP] = { { 8.5, 8.5, 620, 500, 500, 25 } },
+  [TP_SOLVER_EPNP] = { { 0.9, 0.85, 21, 215, 190, 11.5 } },
   [TP_SOLVER_IPPE] = { { 0.9, 0.9, 21, 230, 230, 12.5 } },
   [TP_SOLVER_IPPE_SQUARE] = { { 0.9, 0.9, 21, 230, 230, 12.5 } },
   [TP_SOLVER_ITERATIVE] = { { 0.85, 0.85, 19, 175, 175, 10 } },
@@ -436,7 +444,7 @@ test_noise_per_tag (void **state)
 
   for (int s = 0; s < TP_SOLVER_COUNT; s++) {
     double sq[6] = { 0 };
-    int n_total = 0;
+    int n_total = 0, n_invalid[TP_POSE_VERDICT_COUNT] = { 0 };
     GRand *rng = g_rand_new_with_seed (13);
     for (int k = 0; k < NOISE_TRIALS / 4; k++) {
       TpPose truth;
@@ -445,8 +453,11 @@ test_noise_per_tag (void **state)
       for (int i = 0; i < n; i++) {
         TpTagPose tp;
         double e[6];
-        assert_true (tp_pnp_solve_tag (s, &f->cam, tp_lut_find (f->lut, dets[i].id),
-                dets[i].corners, &tp, NULL));
+        if (!tp_pnp_solve_tag (s, &f->cam, tp_lut_find (f->lut, dets[i].id),
+                dets[i].corners, &tp, NULL)) {
+          n_invalid[tp.verdict]++;
+          continue;
+        }
         pose_error_axes (&tp.array_in_camera, &truth, e);
         for (int j = 0; j < 6; j++)
           sq[j] += e[j] * e[j];
@@ -457,8 +468,13 @@ test_noise_per_tag (void **state)
     for (int i = 0; i < 6; i++)
       sq[i] = sqrt (sq[i] / n_total) * 1e3;
     print_message ("noise per tag %-12s rms x %6.3f y %6.3f z %7.3f um  rx %6.2f ry %6.2f "
-        "rz %5.2f mdeg  (%d tags)\n", tp_solver_name (s), sq[0], sq[1], sq[2], sq[3], sq[4],
-        sq[5], n_total);
+        "rz %5.2f mdeg  (%d tags valid, invalid: %d rms, %d behind, %d not finite)\n",
+        tp_solver_name (s), sq[0], sq[1], sq[2], sq[3], sq[4], sq[5], n_total,
+        n_invalid[TP_POSE_RMS_TOO_LARGE], n_invalid[TP_POSE_BEHIND_CAMERA],
+        n_invalid[TP_POSE_NOT_FINITE]);
+    /* No tag pose is refused (OpenCV's EPnP had 1 of 295). */
+    assert_int_equal (n_invalid[TP_POSE_RMS_TOO_LARGE] + n_invalid[TP_POSE_BEHIND_CAMERA]
+        + n_invalid[TP_POSE_NOT_FINITE] + n_invalid[TP_POSE_NO_SOLUTION], 0);
     for (int i = 0; i < 6; i++)
       assert_true (sq[i] < noise_tag_budget[s].e[i]);
   }
@@ -579,8 +595,7 @@ test_rotated_and_raised_tags (void **state)
       for (int s = 0; s < TP_SOLVER_COUNT; s++) {
         TpJointPose jp;
         double dt, dr;
-        /* EPnP per tag fails on about half the views of tags turned by 90° (see above). */
-        for (int i = 0; i < n && s != TP_SOLVER_EPNP; i++) {
+        for (int i = 0; i < n; i++) {
           TpTagPose tp;
           assert_true (tp_pnp_solve_tag (s, &f->cam, tp_lut_find (luts[l], dets[i].id),
                   dets[i].corners, &tp, &error));
@@ -601,10 +616,6 @@ test_rotated_and_raised_tags (void **state)
         assert_null (error);
         assert_true (ok);
         pose_error (&jp.array_in_camera, &truth, &dt, &dr);
-        /* EPnP is exact on non-coplanar points; on a plane it is unreliable (see above:
-         * here 97 µm and 18° off on the tilted plane). */
-        if (s == TP_SOLVER_EPNP && l == 0)
-          continue;
         if (dt * 1e6 >= 1 || dr * 1e6 >= 10)
           fail_msg ("%s %s: %.3g nm %.3g udeg", l ? "stepped" : "tilted", tp_solver_name (s),
               dt * 1e6, dr * 1e6);
@@ -667,6 +678,120 @@ test_rendered_end_to_end (void **state)
   tp_detector_free (det);
   g_array_free (dets, TRUE);
   g_free (img);
+}
+
+/* ---- validity check ---------------------------------------------------------------------- */
+
+/* tp_pnp_check_pose: each condition on its own, and the RMS it reports is that of the pose. */
+static void
+test_check_pose (void **state)
+{
+  Fixture *f = *state;
+  const TpLutTag *tag = tp_lut_find (f->lut, 40);
+  TpPose truth, bad;
+  double uv[4][2], rms;
+  const double *obj = tag->corners[0];
+
+  tp_pose_from_xyz_euler_deg (0.3, -0.2, HOME_Z, 2, -1, 10, &truth);
+  tp_camera_project (&f->cam, &truth, obj, 4, uv[0]);
+  uv[2][0] += 0.3;   /* one corner off by 0.3 px: RMS 0.15 px */
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &truth, obj, uv[0], 4, INFINITY, &rms),
+      TP_POSE_VALID);
+  assert_double_near (rms, 0.15, 1e-9);
+  assert_double_near (rms, tp_reprojection_rms (&f->cam, &truth, obj, uv[0], 4), 0);
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &truth, obj, uv[0], 4, 0.15 + 1e-9, NULL),
+      TP_POSE_VALID);
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &truth, obj, uv[0], 4, 0.1, &rms),
+      TP_POSE_RMS_TOO_LARGE);
+  assert_double_near (rms, 0.15, 1e-9);
+
+  for (int i = 0; i < 12; i++) {
+    bad = truth;
+    if (i < 9)
+      bad.R[i] = i % 2 ? NAN : -INFINITY;
+    else
+      bad.t[i - 9] = INFINITY;
+    assert_int_equal (tp_pnp_check_pose (&f->cam, &bad, obj, uv[0], 4, INFINITY, &rms),
+        TP_POSE_NOT_FINITE);
+    assert_true (isinf (rms));
+  }
+  /* The mirror image through the projection centre, R·diag(-1, -1, 1) and -t, projects the
+   * (planar) tag exactly where the truth does, all of it behind the camera. */
+  bad = truth;
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 2; c++)
+      bad.R[3 * r + c] = -truth.R[3 * r + c];
+  for (int k = 0; k < 3; k++)
+    bad.t[k] = -truth.t[k];
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &bad, obj, uv[0], 4, INFINITY, NULL),
+      TP_POSE_BEHIND_CAMERA);
+  /* In front but nearer than 1e-3 of the tag's extent (1.7 mm): behind too. */
+  bad = truth;
+  bad.t[2] = 1e-3;
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &bad, obj, uv[0], 4, INFINITY, NULL),
+      TP_POSE_BEHIND_CAMERA);
+  bad.t[2] = 0.1;
+  assert_int_equal (tp_pnp_check_pose (&f->cam, &bad, obj, uv[0], 4, INFINITY, NULL),
+      TP_POSE_VALID);
+
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_VALID), "valid");
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_NO_SOLUTION), "no-solution");
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_NOT_FINITE), "not-finite");
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_BEHIND_CAMERA), "behind-camera");
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_RMS_TOO_LARGE), "rms");
+  assert_string_equal (tp_pose_verdict_name (TP_POSE_VERDICT_COUNT), "(invalid)");
+}
+
+/* Issue 10.6: EPnP over the whole (planar) array seen head-on at home returned z = 289 198 mm
+ * (truth 73.173) as a valid pose with the RMS of another pose (the leave-one-out reference of
+ * the robust loop). Every solver's joint pose must now be right (OpenCV's EPnP gave
+ * z = 3.3e7 mm here, which the check refused at 863 px RMS; the planar form gets it right), and
+ * the returned RMS must be the reprojection of the returned pose. */
+static void
+test_joint_head_on (void **state)
+{
+  Fixture *f = *state;
+  TpDetection dets[81];
+  TpJointParams params;
+  TpPose truth;
+  GRand *rng = g_rand_new_with_seed (3);
+
+  tp_joint_params_init (&params);
+  tp_pose_from_xyz_euler_deg (0, 0, HOME_Z, 0, 0, 0, &truth);
+  for (int noisy = 0; noisy < 2; noisy++) {
+    int n = synth_detections (f, &f->cam, &truth, noisy ? NOISE_PX : 0.0, rng, dets);
+    assert_true (n >= 9);
+    for (int s = 0; s < TP_SOLVER_COUNT; s++) {
+      TpJointPose jp;
+      GError *error = NULL;
+      gboolean used[81];
+      double dt, dr;
+
+      if (!tp_pnp_solve_joint (s, &f->cam, f->lut, &params, dets, n, &jp, used, &error))
+        fail_msg ("head-on %s joint %s refused (%s): %s", noisy ? "noisy" : "exact",
+            tp_solver_name (s), tp_pose_verdict_name (jp.verdict), error->message);
+      assert_int_equal (jp.verdict, TP_POSE_VALID);
+      pose_error (&jp.array_in_camera, &truth, &dt, &dr);
+      print_message ("head-on %s joint %-12s: |dt| %.3g um, rms %.3g px\n",
+          noisy ? "noisy" : "exact", tp_solver_name (s), dt * 1e3, jp.rms_px);
+      /* About 3x the worst measured: 3.3e-9 mm exact (iterative), 0.75 µm noisy (ippe). */
+      assert_true (dt < (noisy ? 2.2e-3 : 1e-8));
+      {
+        double obj[81 * 12], uv[81 * 8];
+        int m = 0;
+        for (int i = 0; i < n; i++)
+          if (used[i]) {
+            memcpy (obj + 12 * m, tp_lut_find (f->lut, dets[i].id)->corners, 12 * sizeof (double));
+            memcpy (uv + 8 * m, dets[i].corners, 8 * sizeof (double));
+            m++;
+          }
+        assert_int_equal (m, jp.n_used);
+        assert_double_near (jp.rms_px, tp_reprojection_rms (&f->cam, &jp.array_in_camera, obj,
+                uv, 4 * m), 1e-12);
+      }
+    }
+  }
+  g_rand_free (rng);
 }
 
 /* ---- bad input --------------------------------------------------------------------------- */
@@ -734,7 +859,22 @@ test_bad_input (void **state)
   assert_false (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &f->cam, f->lut, &params, &det, 1, &jp,
           NULL, &error));
   assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
+  assert_int_equal (jp.verdict, TP_POSE_NO_SOLUTION);
   g_clear_error (&error);
+  tp_joint_params_init (&params);
+  params.max_rms_px = 0;
+  assert_false (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &f->cam, f->lut, &params, &det, 1, &jp,
+          NULL, &error));
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
+  assert_non_null (strstr (error->message, "max-rms-px"));
+  g_clear_error (&error);
+  assert_false (tp_pnp_solve_tag_full (TP_SOLVER_SQPNP, &f->cam, tag, det.corners, NAN, &tp,
+          &error));
+  assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
+  assert_non_null (strstr (error->message, "max-rms-px"));
+  assert_int_equal (tp.verdict, TP_POSE_NO_SOLUTION);
+  g_clear_error (&error);
+  tp_joint_params_init (&params);
 
   /* The OpenCV bridge refuses what it cannot do, and turns OpenCV's exceptions into errors. */
   double obj[12], uv[8];
@@ -776,6 +916,7 @@ test_joint_params_init (void **state)
   TpJointParams p;
   tp_joint_params_init (&p);
   assert_true (p.reject_px == 1.0 && p.reject_factor == 5.0 && p.max_rounds == 3);
+  assert_true (p.max_rms_px == TP_PNP_DEFAULT_MAX_RMS_PX && TP_PNP_DEFAULT_MAX_RMS_PX == 10.0);
 }
 
 int
@@ -791,6 +932,8 @@ main (void)
     cmocka_unit_test_setup_teardown (test_rotated_and_raised_tags, setup, teardown),
     cmocka_unit_test_setup_teardown (test_rendered_end_to_end, setup, teardown),
     cmocka_unit_test_setup_teardown (test_bad_input, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_check_pose, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_joint_head_on, setup, teardown),
     cmocka_unit_test (test_joint_params_init),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);

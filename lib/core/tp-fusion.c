@@ -163,8 +163,19 @@ mad_reject (const TpFusionParams *params, const TpTagPose *poses, int n, gboolea
   g_free (comp);
 }
 
+/* The scale eq. (11) weights are computed in: dividing m, w_max and the floor by it keeps
+ * m·d² + w_max finite for any finite m and w_max (center-m = 1e308 overflowed to inf). */
 static double
-tag_weight (const TpFusionParams *params, const TpTagPose *tp)
+center_scale (const TpFusionParams *params)
+{
+  return fmax (fmax (fabs (params->center_m), fabs (params->center_wmax)), 1.0);
+}
+
+/* The weight of @tp, up to the factor 1/@scale common to all tags (only ratios matter);
+ * never NaN, >= the floor MIN_WEIGHT/@scale, +inf only for an infinite distance (a centre
+ * of almost 0) with m > 0. */
+static double
+tag_weight (const TpFusionParams *params, double scale, const TpTagPose *tp)
 {
   double w = 1.0;
 
@@ -176,14 +187,33 @@ tag_weight (const TpFusionParams *params, const TpTagPose *tp)
       if (params->cx > 0 && params->cy > 0) {
         double dx = tp->center_px[0] / params->cx - 1.0;
         double dy = tp->center_px[1] / params->cy - 1.0;
-        w = params->center_m * (dx * dx + dy * dy) + params->center_wmax;
+        double m = params->center_m / scale, d2 = dx * dx + dy * dy;
+        /* m = 0: every tag weighs w_max, even at an infinite distance (0·inf is NaN). */
+        w = (m != 0.0 ? m * d2 : 0.0) + params->center_wmax / scale;
       }
-      break;
+      return fmax (w, MIN_WEIGHT / scale);   /* fmax also turns a NaN into the floor */
     case TP_WEIGHT_LUT:
       w = tp->weight;
       break;
   }
   return fmax (w, MIN_WEIGHT);
+}
+
+/* Divides the @m weights @w by their largest, so that their sums stay <= m whatever their
+ * size (LUT weights of 1e308 overflowed); infinite weights become 1, the others 0. */
+static void
+normalise_weights (double *w, int m)
+{
+  double w_max = 0.0;
+
+  for (int i = 0; i < m; i++)
+    w_max = fmax (w_max, w[i]);
+  for (int i = 0; i < m; i++) {
+    if (isinf (w_max))
+      w[i] = isinf (w[i]) ? 1.0 : 0.0;
+    else
+      w[i] /= w_max;
+  }
 }
 
 void
@@ -193,30 +223,49 @@ tp_fuse (const TpFusionParams *params, const TpTagPose *poses, int n,
   gboolean *keep = g_new (gboolean, MAX (n, 1));
   double *Rs = g_new (double, 9 * MAX (n, 1));
   double *w = g_new (double, MAX (n, 1));
-  double t[3] = { 0, 0, 0 }, wsum = 0.0, rms_sum = 0.0;
-  int m = 0, n_rms = 0;
+  TpTagPose *finite = g_new (TpTagPose, MAX (n, 1));
+  int *finite_index = g_new (int, MAX (n, 1));
+  double t[3] = { 0, 0, 0 }, wsum = 0.0, rms_sum = 0.0, scale = center_scale (params);
+  int m = 0, n_rms = 0, n_finite = 0;
 
   memset (out, 0, sizeof *out);
   tp_pose_identity (&out->array_in_camera);
-  for (int i = 0; i < n; i++)
-    keep[i] = TRUE;
+  /* A pose with a NaN or infinite entry is no measurement: it is rejected before the MAD
+   * test, whose medians it would spoil. */
+  for (int i = 0; i < n; i++) {
+    keep[i] = tp_maths_pose_is_finite (&poses[i].array_in_camera)
+        && tp_maths_pose_is_finite (&poses[i].tag_in_camera);
+    if (keep[i]) {
+      finite[n_finite] = poses[i];
+      finite_index[n_finite++] = i;
+    }
+  }
   /* With one or two tags there is no majority that could tell an outlier from an inlier
    * (two tags deviate equally from their median), so nothing is rejected. */
-  if (n > 2 && params->mad_threshold > 0)
-    mad_reject (params, poses, n, keep);
+  if (n_finite > 2 && params->mad_threshold > 0) {
+    gboolean *finite_keep = g_new (gboolean, n_finite);
+    mad_reject (params, finite, n_finite, finite_keep);
+    for (int i = 0; i < n_finite; i++)
+      keep[finite_index[i]] = finite_keep[i];
+    g_free (finite_keep);
+  }
+  g_free (finite);
+  g_free (finite_index);
 
   for (int i = 0; i < n; i++) {
     if (!keep[i])
       continue;
-    w[m] = tag_weight (params, &poses[i]);
+    w[m] = tag_weight (params, scale, &poses[i]);
     memcpy (Rs + 9 * m, poses[i].array_in_camera.R, 9 * sizeof (double));
-    wsum += w[m];
     if (!isnan (poses[i].rms_px)) {
       rms_sum += poses[i].rms_px;
       n_rms++;
     }
     m++;
   }
+  normalise_weights (w, m);
+  for (int j = 0; j < m; j++)
+    wsum += w[j];
 
   out->n_used = m;
   out->n_rejected = n - m;
@@ -236,6 +285,11 @@ tp_fuse (const TpFusionParams *params, const TpTagPose *poses, int n,
     }
     for (int k = 0; k < 3; k++)
       out->array_in_camera.t[k] = t[k] / wsum;
+    /* Never a valid pose that is not finite. */
+    if (!tp_maths_pose_is_finite (&out->array_in_camera)) {
+      out->valid = FALSE;
+      tp_pose_identity (&out->array_in_camera);
+    }
   }
   if (inlier != NULL)
     memcpy (inlier, keep, n * sizeof keep[0]);

@@ -91,11 +91,7 @@ tp_pnp_cv_solve (TpSolver solver, const double K[9], const double *obj,
     return FALSE;
   }
 
-  for (int i = 0; i < 9; i++)
-    if (!std::isfinite (out->R[i]) || (i < 3 && !std::isfinite (out->t[i]))) {
-      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-          "solver %s: no finite solution for %d points", tp_solver_name (solver), n);
-      return FALSE;
-    }
+  /* A non-finite pose is returned as it is: tp_pnp_check_pose judges every solver's result
+   * (finite, in front, RMS), and counts it as such. */
   return TRUE;
 }

@@ -21,6 +21,7 @@ enum {
  * matrix @K (row-major). For TP_SOLVER_IPPE_SQUARE @obj must be a square tag's corners
  * (tp_tag_corner_local order). @out receives object -> camera. @ambiguity (may be NULL) receives
  * err(best)/err(second) for two-solution solvers, else 0. OpenCV exceptions become errors.
+ * @out is not checked (it may be non-finite): callers pass it through tp_pnp_check_pose.
  * The method is the solver table's opencv_flag (tp_solver_info); a solver without one
  * (TP_SOLVER_APRILTAG) is not an OpenCV solver and fails. */
 gboolean tp_pnp_cv_solve (TpSolver solver, const double K[9], const double *obj,

@@ -52,6 +52,10 @@ static gboolean solve_tag_libapriltag (const TpCamera *cam, const TpLutTag *tag,
     const double uv[4][2], TpPose *tag_in_camera, double *ambiguity, GError **error);
 static gboolean solve_joint_oi (const TpCamera *cam, const JointTag *tags, int n_tags,
     const double *obj, const double *uv, int n, TpPose *pose, GError **error);
+static gboolean solve_tag_epnp (const TpCamera *cam, const TpLutTag *tag,
+    const double uv[4][2], TpPose *tag_in_camera, double *ambiguity, GError **error);
+static gboolean solve_joint_epnp (const TpCamera *cam, const JointTag *tags, int n_tags,
+    const double *obj, const double *uv, int n, TpPose *pose, GError **error);
 
 static const SolverRow solver_table[TP_SOLVER_COUNT] = {
   [TP_SOLVER_APRILTAG] = {
@@ -69,9 +73,11 @@ static const SolverRow solver_table[TP_SOLVER_COUNT] = {
   },
   [TP_SOLVER_EPNP] = {
     .info = { .solver = TP_SOLVER_EPNP, .name = "epnp",
-      .description = "OpenCV EPnP (fragile on one tag's 4 coplanar points)",
+      .description = "EPnP (its planar form on coplanar points, else OpenCV's)",
       .opencv_flag = TP_CV_SOLVEPNP_EPNP, .joint_solver = TP_SOLVER_EPNP, .per_tag = TRUE,
       .joint = TRUE, .min_points = 4 },
+    .solve_tag = solve_tag_epnp,           /* coplanar points: EPnP's planar form (ours) */
+    .solve_joint = solve_joint_epnp,       /* else OpenCV's EPnP */
   },
   [TP_SOLVER_IPPE] = {
     .info = { .solver = TP_SOLVER_IPPE, .name = "ippe",
@@ -135,6 +141,89 @@ tp_joint_params_init (TpJointParams *p)
   p->reject_px = 1.0;
   p->reject_factor = 5.0;
   p->max_rounds = 3;
+  p->max_rms_px = TP_PNP_DEFAULT_MAX_RMS_PX;
+}
+
+/* ---- the validity check every solver's result passes ------------------------------------- */
+
+static const char *const verdict_names[TP_POSE_VERDICT_COUNT] = {
+  [TP_POSE_VALID] = "valid",
+  [TP_POSE_NO_SOLUTION] = "no-solution",
+  [TP_POSE_NOT_FINITE] = "not-finite",
+  [TP_POSE_BEHIND_CAMERA] = "behind-camera",
+  [TP_POSE_RMS_TOO_LARGE] = "rms",
+};
+
+const char *
+tp_pose_verdict_name (TpPoseVerdict v)
+{
+  if ((int) v < 0 || v >= TP_POSE_VERDICT_COUNT)
+    return "(invalid)";
+  return verdict_names[v];
+}
+
+TpPoseVerdict
+tp_pnp_check_pose (const TpCamera *cam, const TpPose *pose, const double *obj,
+    const double *uv, int n, double max_rms_px, double *rms_px)
+{
+  double c[3] = { 0, 0, 0 }, extent = 0.0, rms;
+
+  g_return_val_if_fail (cam != NULL && pose != NULL && obj != NULL && uv != NULL && n > 0,
+      TP_POSE_NO_SOLUTION);
+  if (rms_px != NULL)
+    *rms_px = INFINITY;
+  if (!tp_maths_pose_is_finite (pose))
+    return TP_POSE_NOT_FINITE;
+
+  /* "In front" relative to the points' own size, so that it holds in any LUT unit. */
+  for (int i = 0; i < n; i++)
+    for (int k = 0; k < 3; k++)
+      c[k] += obj[3 * i + k] / n;
+  for (int i = 0; i < n; i++) {
+    double d[3] = { obj[3 * i] - c[0], obj[3 * i + 1] - c[1], obj[3 * i + 2] - c[2] };
+    extent = MAX (extent, sqrt (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]));
+  }
+  for (int i = 0; i < n; i++) {
+    const double *p = obj + 3 * i;
+    double z = pose->R[6] * p[0] + pose->R[7] * p[1] + pose->R[8] * p[2] + pose->t[2];
+    if (!(z > TP_PNP_MIN_DEPTH_RATIO * extent))
+      return TP_POSE_BEHIND_CAMERA;
+  }
+
+  /* The RMS of this pose, whatever the solver minimised on its way there. */
+  rms = tp_reprojection_rms (cam, pose, obj, uv, n);
+  if (rms_px != NULL)
+    *rms_px = rms;
+  if (!isfinite (rms) || !(rms <= max_rms_px))
+    return TP_POSE_RMS_TOO_LARGE;
+  return TP_POSE_VALID;
+}
+
+/* Sets @error for a pose @pose of @n points refused with @verdict (its RMS @rms_px, the bound
+ * @max_rms_px), prefixed by @what ("tag 3", "joint solve of 6 tags"). */
+static void
+set_verdict_error (GError **error, const char *what, TpSolver solver, TpPoseVerdict verdict,
+    const TpPose *pose, double rms_px, double max_rms_px)
+{
+  switch (verdict) {
+    case TP_POSE_NOT_FINITE:
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "%s: solver %s: invalid pose (not-finite): t = (%g, %g, %g)", what,
+          tp_solver_name (solver), pose->t[0], pose->t[1], pose->t[2]);
+      break;
+    case TP_POSE_BEHIND_CAMERA:
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "%s: solver %s: invalid pose (behind-camera): object points at or behind the camera, "
+          "t = (%g, %g, %g)", what, tp_solver_name (solver), pose->t[0], pose->t[1],
+          pose->t[2]);
+      break;
+    default:
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "%s: solver %s: invalid pose (rms): reprojection RMS %g px exceeds %g px, "
+          "t = (%g, %g, %g)", what, tp_solver_name (solver), rms_px, max_rms_px, pose->t[0],
+          pose->t[1], pose->t[2]);
+      break;
+  }
 }
 
 double
@@ -622,6 +711,239 @@ seed_homography (const double *obj, const double *rays, int n, const double c[3]
   return tp_maths_pose_is_finite (out);
 }
 
+/* ---- EPnP, planar case -------------------------------------------------------------------- *
+ *
+ * OpenCV's EPnP always uses 4 control points from the points' principal axes; on coplanar points
+ * the fourth coincides with the centroid, its barycentric basis is singular and the pose hangs on
+ * rounding (the array head-on came out at z = 3·10^7 mm). Lepetit, Moreno-Noguer & Fua (2009,
+ * §3.4) give EPnP's planar form: 3 control points in the plane, M of 2n × 9, the control points'
+ * camera coordinates in the span of M's N = 1..3 smallest right singular vectors, the betas from
+ * the 3 inter-control distances (N = 1, 2 in closed form, then Gauss–Newton over 3 betas), the
+ * pose by a rigid fit; the solution that reprojects best is kept, as OpenCV does. */
+
+/* Camera coordinates @pc (n×3) of the points from those of the control points @X (3×3). */
+static void
+epnp_points (const double *alpha, int n, const double X[9], double *pc)
+{
+  for (int i = 0; i < n; i++)
+    for (int k = 0; k < 3; k++)
+      pc[3 * i + k] = alpha[3 * i] * X[k] + alpha[3 * i + 1] * X[3 + k]
+          + alpha[3 * i + 2] * X[6 + k];
+}
+
+/* The pose for the control points' camera coordinates @X (turned to put the points in front),
+ * and its reprojection error (sum of squares, normalised image units); INFINITY if none. */
+static double
+epnp_pose (const double *obj, const double *alpha, const double *rays, int n, double X[9],
+    double *pc, TpPose *pose)
+{
+  double zsum = 0.0, err = 0.0;
+
+  epnp_points (alpha, n, X, pc);
+  for (int i = 0; i < n; i++)
+    zsum += pc[3 * i + 2];
+  if (zsum < 0.0) {
+    for (int k = 0; k < 9; k++)
+      X[k] = -X[k];
+    for (int i = 0; i < 3 * n; i++)
+      pc[i] = -pc[i];
+  }
+  tp_maths_rigid_fit (obj, pc, n, pose->R, pose->t);
+  if (!tp_maths_pose_is_finite (pose))
+    return INFINITY;
+  for (int i = 0; i < n; i++) {
+    double x[3];
+    tp_pose_apply (pose, obj + 3 * i, x);
+    if (!(x[2] > 0.0))
+      return INFINITY;
+    err += (x[0] / x[2] - rays[2 * i]) * (x[0] / x[2] - rays[2 * i])
+        + (x[1] / x[2] - rays[2 * i + 1]) * (x[1] / x[2] - rays[2 * i + 1]);
+  }
+  return err;
+}
+
+/* Control-point differences of null vector @k: D[k][pair] = V_k[a] - V_k[b] for the pairs
+ * (0, 1), (0, 2), (1, 2). */
+static const int epnp_pairs[3][2] = { {0, 1}, {0, 2}, {1, 2} };
+
+static void
+epnp_combine (const double V[3][9], const double *beta, int nb, double X[9])
+{
+  for (int k = 0; k < 9; k++) {
+    X[k] = 0.0;
+    for (int b = 0; b < nb; b++)
+      X[k] += beta[b] * V[b][k];
+  }
+}
+
+/* Gauss–Newton on the 3 betas: |Σ β_k ΔV_k|² = d² for the 3 control-point pairs. */
+static void
+epnp_gauss_newton (const double D[3][3][3], const double d2[3], double beta[3])
+{
+  for (int it = 0; it < 10; it++) {
+    double J[9], r[3];
+    for (int p = 0; p < 3; p++) {
+      double v[3] = { 0, 0, 0 };
+      for (int b = 0; b < 3; b++)
+        for (int a = 0; a < 3; a++)
+          v[a] += beta[b] * D[b][p][a];
+      r[p] = -(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - d2[p]);
+      for (int b = 0; b < 3; b++)
+        J[3 * p + b] = 2.0 * (v[0] * D[b][p][0] + v[1] * D[b][p][1] + v[2] * D[b][p][2]);
+    }
+    if (!solve_linear (J, r, 3))
+      return;
+    for (int b = 0; b < 3; b++)
+      beta[b] += r[b];
+  }
+}
+
+/* EPnP on @n >= 4 coplanar points @obj with rays @rays (normalised image coordinates). */
+static gboolean
+solve_epnp_planar (const double *obj, const double *rays, int n, TpPose *out, GError **error)
+{
+  double c[3], B[9], scale = 0.0, MtM[81] = { 0 }, evals[9], evecs[81], V[3][9];
+  double ctrl[3][3], D[3][3][3], d2[3], best = INFINITY;
+  double *alpha = g_new (double, 3 * n), *pc = g_new (double, 3 * n);
+
+  plane_fit (obj, n, c, B);
+  for (int i = 0; i < n; i++) {
+    double d[3] = { obj[3 * i] - c[0], obj[3 * i + 1] - c[1], obj[3 * i + 2] - c[2] };
+    alpha[3 * i + 1] = B[0] * d[0] + B[1] * d[1] + B[2] * d[2];
+    alpha[3 * i + 2] = B[3] * d[0] + B[4] * d[1] + B[5] * d[2];
+    scale += (alpha[3 * i + 1] * alpha[3 * i + 1] + alpha[3 * i + 2] * alpha[3 * i + 2]) / n;
+  }
+  scale = sqrt (scale);
+  if (!(scale > 0.0)) {
+    g_free (alpha);
+    g_free (pc);
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "solver epnp: the %d object points coincide", n);
+    return FALSE;
+  }
+  /* Control points: the centroid and one RMS radius along each in-plane axis. */
+  for (int k = 0; k < 3; k++) {
+    ctrl[0][k] = c[k];
+    ctrl[1][k] = c[k] + scale * B[k];
+    ctrl[2][k] = c[k] + scale * B[3 + k];
+  }
+  for (int i = 0; i < n; i++) {
+    alpha[3 * i + 1] /= scale;
+    alpha[3 * i + 2] /= scale;
+    alpha[3 * i] = 1.0 - alpha[3 * i + 1] - alpha[3 * i + 2];
+    for (int row = 0; row < 2; row++) {
+      double m[9] = { 0 };
+      for (int j = 0; j < 3; j++) {
+        m[3 * j + row] = alpha[3 * i + j];
+        m[3 * j + 2] = -alpha[3 * i + j] * rays[2 * i + row];
+      }
+      for (int a = 0; a < 9; a++)
+        for (int b = 0; b < 9; b++)
+          MtM[9 * a + b] += m[a] * m[b];
+    }
+  }
+  tp_maths_sym_eigen (MtM, 9, evals, evecs);
+  for (int b = 0; b < 3; b++)
+    for (int k = 0; k < 9; k++)
+      V[b][k] = evecs[9 * k + b];
+  for (int p = 0; p < 3; p++) {
+    const int a = epnp_pairs[p][0], b = epnp_pairs[p][1];
+    d2[p] = 0.0;
+    for (int k = 0; k < 3; k++) {
+      d2[p] += (ctrl[a][k] - ctrl[b][k]) * (ctrl[a][k] - ctrl[b][k]);
+      for (int v = 0; v < 3; v++)
+        D[v][p][k] = V[v][3 * a + k] - V[v][3 * b + k];
+    }
+  }
+
+  /* Candidate betas: N = 1 and N = 2 in closed form, each refined over 3 betas. */
+  double cand[4][3] = { { 0 } };
+  {
+    double num = 0.0, den = 0.0;
+    for (int p = 0; p < 3; p++) {
+      double l = sqrt (D[0][p][0] * D[0][p][0] + D[0][p][1] * D[0][p][1] + D[0][p][2] * D[0][p][2]);
+      num += l * sqrt (d2[p]);
+      den += l * l;
+    }
+    cand[0][0] = den > 0.0 ? num / den : 0.0;
+  }
+  {
+    /* |β1 Δ1 + β2 Δ2|² = d² is linear in (β1², β1β2, β2²). */
+    double A[9], rhs[3];
+    for (int p = 0; p < 3; p++) {
+      const double *u = D[0][p], *w = D[1][p];
+      A[3 * p] = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+      A[3 * p + 1] = 2.0 * (u[0] * w[0] + u[1] * w[1] + u[2] * w[2]);
+      A[3 * p + 2] = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+      rhs[p] = d2[p];
+    }
+    if (solve_linear (A, rhs, 3)) {
+      double b1 = sqrt (fabs (rhs[0])), b2 = sqrt (fabs (rhs[2]));
+      cand[1][0] = b1;
+      cand[1][1] = rhs[1] * b1 >= 0.0 ? b2 : -b2;
+    }
+  }
+  for (int k = 0; k < 2; k++) {
+    memcpy (cand[2 + k], cand[k], sizeof cand[k]);
+    epnp_gauss_newton (D, d2, cand[2 + k]);
+  }
+  for (int k = 0; k < 4; k++) {
+    double X[9], err;
+    TpPose pose;
+    epnp_combine (V, cand[k], 3, X);
+    err = epnp_pose (obj, alpha, rays, n, X, pc, &pose);
+    if (err < best) {
+      best = err;
+      *out = pose;
+    }
+  }
+  g_free (alpha);
+  g_free (pc);
+  if (!isfinite (best)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "solver epnp: no planar solution for %d points", n);
+    return FALSE;
+  }
+  return TRUE;
+}
+
+/* EPnP: its planar form on coplanar points (any plane), else OpenCV's. @uv ideal pinhole px. */
+static gboolean
+solve_epnp (const double K[9], const double *obj, const double *uv, int n, TpPose *out,
+    GError **error)
+{
+  double c[3], B[9];
+  double *rays;
+  gboolean ok;
+
+  if (n < 4 || plane_fit (obj, n, c, B) >= TP_PLANAR_FLATNESS)
+    return tp_pnp_cv_solve (TP_SOLVER_EPNP, K, obj, uv, n, out, NULL, error);
+  rays = g_new (double, 2 * n);
+  for (int i = 0; i < n; i++)
+    pixel_to_ray (K, uv + 2 * i, rays + 2 * i);
+  ok = solve_epnp_planar (obj, rays, n, out, error);
+  g_free (rays);
+  return ok;
+}
+
+static gboolean
+solve_tag_epnp (const TpCamera *cam, const TpLutTag *tag, const double uv[4][2],
+    TpPose *tag_in_camera, double *ambiguity, GError **error)
+{
+  double obj[4][3];
+
+  for (int i = 0; i < 4; i++)
+    tp_tag_corner_local (tag->size, i, obj[i]);
+  return solve_epnp (cam->K, obj[0], uv[0], 4, tag_in_camera, error);
+}
+
+static gboolean
+solve_joint_epnp (const TpCamera *cam, const JointTag *tags, int n_tags, const double *obj,
+    const double *uv, int n, TpPose *pose, GError **error)
+{
+  return solve_epnp (cam->K, obj, uv, n, pose, error);
+}
+
 /* ---- per tag ----------------------------------------------------------------------------- */
 
 static gboolean
@@ -677,22 +999,46 @@ gboolean
 tp_pnp_solve_tag (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
     const double corners[4][2], TpTagPose *out, GError **error)
 {
+  return tp_pnp_solve_tag_full (solver, cam, tag, corners, TP_PNP_DEFAULT_MAX_RMS_PX, out,
+      error);
+}
+
+gboolean
+tp_pnp_solve_tag_full (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
+    const double corners[4][2], double max_rms_px, TpTagPose *out, GError **error)
+{
   double uv[4][2], obj[4][3];
   TpTagPose res;
+  char *what;
 
   g_return_val_if_fail (cam != NULL && tag != NULL && corners != NULL && out != NULL, FALSE);
 
+  out->verdict = TP_POSE_NO_SOLUTION;
+  if (!(max_rms_px > 0.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "max-rms-px: %g is not a positive bound", max_rms_px);
+    return FALSE;
+  }
   if (!check_solver (solver, error) || !undistort_quad (cam, tag->id, corners, uv, error))
     return FALSE;
   if (!solve_tag_pose (solver, cam, tag, uv, &res.tag_in_camera, &res.ambiguity, error)) {
     g_prefix_error (error, "tag %d: ", tag->id);
     return FALSE;
   }
-  array_from_tag (tag, &res.tag_in_camera, &res.array_in_camera);
   for (int i = 0; i < 4; i++)
     tp_tag_corner_local (tag->size, i, obj[i]);
+  res.verdict = tp_pnp_check_pose (cam, &res.tag_in_camera, obj[0], corners[0], 4, max_rms_px,
+      &res.rms_px);
+  if (res.verdict != TP_POSE_VALID) {
+    what = g_strdup_printf ("tag %d", tag->id);
+    set_verdict_error (error, what, solver, res.verdict, &res.tag_in_camera, res.rms_px,
+        max_rms_px);
+    g_free (what);
+    out->verdict = res.verdict;
+    return FALSE;
+  }
+  array_from_tag (tag, &res.tag_in_camera, &res.array_in_camera);
   res.tag_id = tag->id;
-  res.rms_px = tp_reprojection_rms (cam, &res.tag_in_camera, obj[0], corners[0], 4);
   tp_maths_quad_center (corners, res.center_px);   /* written even if they do not cross */
   res.weight = tag->weight;
   *out = res;
@@ -878,10 +1224,12 @@ static gboolean
 check_joint_params (const TpJointParams *p, GError **error)
 {
   /* reject_factor >= 1 keeps at least the better half of the tags in every round. */
-  if (!(p->reject_px >= 0.0) || !(p->reject_factor >= 1.0) || p->max_rounds < 1) {
+  if (!(p->reject_px >= 0.0) || !(p->reject_factor >= 1.0) || p->max_rounds < 1
+      || !(p->max_rms_px > 0.0)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "joint parameters: need reject-px >= 0, reject-factor >= 1 and max-rounds >= 1 "
-        "(got %g, %g, %d)", p->reject_px, p->reject_factor, p->max_rounds);
+        "joint parameters: need reject-px >= 0, reject-factor >= 1, max-rounds >= 1 and "
+        "max-rms-px > 0 (got %g, %g, %d, %g)", p->reject_px, p->reject_factor, p->max_rounds,
+        p->max_rms_px);
     return FALSE;
   }
   return TRUE;
@@ -900,6 +1248,7 @@ tp_pnp_solve_joint (TpSolver solver, const TpCamera *cam, const TpLut *lut,
   g_return_val_if_fail (cam != NULL && lut != NULL && params != NULL && out != NULL, FALSE);
   g_return_val_if_fail (n >= 0 && (n == 0 || dets != NULL), FALSE);
 
+  out->verdict = TP_POSE_NO_SOLUTION;
   if (!check_solver (solver, error) || !check_joint_params (params, error))
     return FALSE;
 
@@ -943,24 +1292,41 @@ tp_pnp_solve_joint (TpSolver solver, const TpCamera *cam, const TpLut *lut,
   }
 
   if (ok) {
-    double sum_sq = 0.0;
+    /* The check over the kept corners; its RMS is the returned pose's own (the tags' RMS may
+     * last have been computed at a reference pose). */
+    double *obj = g_new (double, 12 * n_tags), *uv = g_new (double, 8 * n_tags), rms;
     int n_used = 0;
+    TpPoseVerdict verdict;
 
-    if (used)
-      memset (used, 0, sizeof (gboolean) * n);
     for (int i = 0; i < n_tags; i++) {
       if (!tags[i].active)
         continue;
-      /* Every tag has 4 corners: the RMS over all corners is that over the tags' RMS. */
-      sum_sq += tags[i].rms * tags[i].rms;
+      memcpy (obj + 12 * n_used, tags[i].tag->corners, sizeof tags[i].tag->corners);
+      memcpy (uv + 8 * n_used, tags[i].det->corners, sizeof tags[i].det->corners);
       n_used++;
-      if (used)
-        used[tags[i].det - dets] = TRUE;
     }
-    out->array_in_camera = pose;
-    out->rms_px = sqrt (sum_sq / n_used);
-    out->n_used = n_used;
-    out->n_rejected = n_rejected;
+    verdict = tp_pnp_check_pose (cam, &pose, obj, uv, 4 * n_used, params->max_rms_px, &rms);
+    g_free (obj);
+    g_free (uv);
+    if (verdict != TP_POSE_VALID) {
+      char *what = g_strdup_printf ("joint solve of %d tags", n_used);
+      set_verdict_error (error, what, solver, verdict, &pose, rms, params->max_rms_px);
+      g_free (what);
+      out->verdict = verdict;
+      ok = FALSE;
+    } else {
+      if (used) {
+        memset (used, 0, sizeof (gboolean) * n);
+        for (int i = 0; i < n_tags; i++)
+          if (tags[i].active)
+            used[tags[i].det - dets] = TRUE;
+      }
+      out->array_in_camera = pose;
+      out->rms_px = rms;
+      out->n_used = n_used;
+      out->n_rejected = n_rejected;
+      out->verdict = TP_POSE_VALID;
+    }
   }
   g_free (tags);
   return ok;
@@ -983,5 +1349,15 @@ tp_pnp_solve_points (TpSolver solver, const TpCamera *cam, const double *obj, co
   tp_camera_undistort_points (cam, uv, n, ideal);
   ok = tp_pnp_cv_solve (solver, cam->K, obj, ideal, n, out, NULL, error);
   g_free (ideal);
+  if (ok) {
+    double rms;
+    TpPoseVerdict verdict = tp_pnp_check_pose (cam, out, obj, uv, n, INFINITY, &rms);
+    if (verdict != TP_POSE_VALID) {
+      char *what = g_strdup_printf ("pose of %d points", n);
+      set_verdict_error (error, what, solver, verdict, out, rms, INFINITY);
+      g_free (what);
+      ok = FALSE;
+    }
+  }
   return ok;
 }

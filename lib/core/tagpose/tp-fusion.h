@@ -17,7 +17,8 @@ G_BEGIN_DECLS
 
 typedef enum {
   TP_WEIGHT_NONE = 0,   /* plain mean */
-  TP_WEIGHT_CENTER,     /* eq. (11): w = m·((cpx/cx - 1)² + (cpy/cy - 1)²) + w_max, floored at 1e-3 */
+  TP_WEIGHT_CENTER,     /* eq. (11): w = m·((cpx/cx - 1)² + (cpy/cy - 1)²) + w_max, floored at
+                           1e-3 (computed scaled, so that any finite m and w_max work) */
   TP_WEIGHT_LUT,        /* the LUT's per-tag weight, floored at 1e-3 */
 } TpWeighting;
 
@@ -38,14 +39,17 @@ TP_API void tp_fusion_params_init (TpFusionParams *p);
 
 /* Fused result. Plain value type. */
 typedef struct {
-  gboolean valid;          /* FALSE when fewer than max(1, min_tags) inliers */
+  gboolean valid;          /* FALSE when fewer than max(1, min_tags) inliers or the fused pose
+                              is not finite */
   TpPose array_in_camera;  /* fused pose of the array in the camera; identity when !valid */
   int n_used;              /* inliers */
   int n_rejected;          /* outliers */
   double rms_px;           /* mean of the inliers' reprojection RMS, px; NaN if none known */
 } TpFusedPose;
 
-/* Fuses @n per-tag poses. @inlier (length @n, caller-owned, may be NULL) receives the verdicts.
+/* Fuses @n per-tag poses. @inlier (length @n, caller-owned, may be NULL) receives the verdicts;
+ * a pose with a non-finite entry (array_in_camera or tag_in_camera) is always an outlier. The
+ * weights are divided by their largest before summing, so no weight overflows the means.
  * Always returns a result; check @out->valid. */
 TP_API void tp_fuse (const TpFusionParams *params, const TpTagPose *poses, int n,
     TpFusedPose *out, gboolean *inlier);

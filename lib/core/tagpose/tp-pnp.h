@@ -22,7 +22,8 @@ typedef enum {
   TP_SOLVER_APRILTAG = 0,  /* libapriltag estimate_tag_pose (homography + orthogonal iteration);
                               joint mode: our own N-point orthogonal iteration (Lu et al. 2000) */
   TP_SOLVER_SQPNP,         /* OpenCV SOLVEPNP_SQPNP */
-  TP_SOLVER_EPNP,          /* OpenCV SOLVEPNP_EPNP (unreliable on coplanar points, docs/SOLVERS.md) */
+  TP_SOLVER_EPNP,          /* EPnP: its planar form (3 control points, ours) on coplanar points,
+                              else OpenCV SOLVEPNP_EPNP (docs/SOLVERS.md) */
   TP_SOLVER_IPPE,          /* OpenCV SOLVEPNP_IPPE, both solutions, best kept */
   TP_SOLVER_IPPE_SQUARE,   /* OpenCV SOLVEPNP_IPPE_SQUARE per tag; IPPE over all points in joint mode */
   TP_SOLVER_ITERATIVE,     /* OpenCV SOLVEPNP_ITERATIVE (Levenberg–Marquardt) */
@@ -61,6 +62,37 @@ TP_API const char *tp_solver_name (TpSolver s);
 /* Parses a solver name; FALSE if unknown. */
 TP_API gboolean tp_solver_from_name (const char *name, TpSolver *out);
 
+/* The verdict on a solver's pose (tp_pnp_check_pose). No pose is valid unless it is finite, in
+ * front of the camera and its RMS is the reprojection of that very pose. Values are stable. */
+typedef enum {
+  TP_POSE_VALID = 0,          /* passed every check */
+  TP_POSE_NO_SOLUTION,        /* the solver failed or refused the input: no pose to check */
+  TP_POSE_NOT_FINITE,         /* an entry of R or t is NaN or infinite */
+  TP_POSE_BEHIND_CAMERA,      /* an object point lies at z_cam <= TP_PNP_MIN_DEPTH_RATIO times
+                                 the points' extent (behind, on or just before the camera) */
+  TP_POSE_RMS_TOO_LARGE,      /* the pose's reprojection RMS is not finite or above the bound */
+  TP_POSE_VERDICT_COUNT
+} TpPoseVerdict;
+
+/* Object points nearer the projection centre than this fraction of their own extent (largest
+ * distance from their centroid) count as behind the camera: no real view is that close. */
+#define TP_PNP_MIN_DEPTH_RATIO 1e-3
+/* Default plausibility bound on a pose's reprojection RMS, px: far above any real corner noise
+ * (0.02-0.1 px), far below a wrong pose's (hundreds of px). */
+#define TP_PNP_DEFAULT_MAX_RMS_PX 10.0
+
+/* Static short name of @v: "valid", "no-solution", "not-finite", "behind-camera", "rms";
+ * "(invalid)" if @v is not a verdict. */
+TP_API const char *tp_pose_verdict_name (TpPoseVerdict v);
+
+/* The check applied to every solver's result: @pose (object -> camera) is finite, puts all @n
+ * object points @obj (n×3, object frame) in front of the camera (TP_PNP_MIN_DEPTH_RATIO), and
+ * reprojects them (with @cam's distortion) onto @uv (n×2, px, distorted image) with an RMS
+ * <= @max_rms_px (INFINITY: any finite RMS). @rms_px (may be NULL) receives that RMS, px
+ * (INFINITY when it cannot be computed). */
+TP_API TpPoseVerdict tp_pnp_check_pose (const TpCamera *cam, const TpPose *pose,
+    const double *obj, const double *uv, int n, double max_rms_px, double *rms_px);
+
 /* Result of one per-tag solve. Plain value type. */
 typedef struct {
   int tag_id;               /* tag id */
@@ -70,11 +102,18 @@ typedef struct {
   double ambiguity;         /* err(best)/err(second) for two-solution solvers, else 0 */
   double center_px[2];      /* detected tag centre, px (for eq. 11 weighting) */
   double weight;            /* the LUT weight of the tag */
+  TpPoseVerdict verdict;    /* TP_POSE_VALID; why not when the solve returned FALSE */
 } TpTagPose;
 
-/* Solves one tag. @corners are OpenCV pixels in libapriltag order. */
+/* Solves one tag. @corners are OpenCV pixels in libapriltag order. The solver's pose passes
+ * tp_pnp_check_pose with TP_PNP_DEFAULT_MAX_RMS_PX, else FALSE (TAGPOSE_ERROR_DEGENERATE). On
+ * FALSE only @out->verdict is written (TP_POSE_NO_SOLUTION for refused input or a failed solver). */
 TP_API gboolean tp_pnp_solve_tag (TpSolver solver, const TpCamera *cam, const TpLutTag *tag,
     const double corners[4][2], TpTagPose *out, GError **error);
+/* tp_pnp_solve_tag with the RMS bound @max_rms_px (px, > 0; INFINITY: none). */
+TP_API gboolean tp_pnp_solve_tag_full (TpSolver solver, const TpCamera *cam,
+    const TpLutTag *tag, const double corners[4][2], double max_rms_px, TpTagPose *out,
+    GError **error);
 
 /* Settings of the joint solve's outlier handling. When a tag's corner RMS exceeds reject_px,
  * all tags are judged at a reference pose that one bad tag cannot drag (the leave-one-tag-out
@@ -84,9 +123,10 @@ typedef struct {
   double reject_px;       /* px, >= 0 */
   double reject_factor;   /* >= 1, so that the better half of the tags is always kept */
   int max_rounds;         /* rejection rounds, >= 1 */
+  double max_rms_px;      /* px, > 0: bound of tp_pnp_check_pose on the final pose (INFINITY: none) */
 } TpJointParams;
 
-/* Defaults: reject_px 1.0, reject_factor 5, max_rounds 3. */
+/* Defaults: reject_px 1.0, reject_factor 5, max_rounds 3, max_rms_px TP_PNP_DEFAULT_MAX_RMS_PX. */
 TP_API void tp_joint_params_init (TpJointParams *p);
 
 /* Result of a joint solve. Plain value type. */
@@ -95,11 +135,14 @@ typedef struct {
   double rms_px;           /* reprojection RMS over the used corners, px */
   int n_used;              /* tags in the final solve */
   int n_rejected;          /* tags rejected by residual */
+  TpPoseVerdict verdict;   /* TP_POSE_VALID; why not when the solve returned FALSE */
 } TpJointPose;
 
 /* Solves one pose from all detections whose id is in @lut. @used (length @n, caller-owned, may
  * be NULL) receives TRUE for tags kept in the final solve. Fails (with error) when no detection
- * is a known tag, when a known tag's corners are degenerate, or when the solver fails. */
+ * is a known tag, when a known tag's corners are degenerate, when the solver fails, or when
+ * the final pose fails tp_pnp_check_pose (bound params->max_rms_px) over the kept corners;
+ * @out->rms_px is always that check's RMS. On FALSE only @out->verdict is written. */
 TP_API gboolean tp_pnp_solve_joint (TpSolver solver, const TpCamera *cam, const TpLut *lut,
     const TpJointParams *params, const TpDetection *dets, int n, TpJointPose *out,
     gboolean *used, GError **error);
@@ -107,6 +150,7 @@ TP_API gboolean tp_pnp_solve_joint (TpSolver solver, const TpCamera *cam, const 
 /* Pose of an object from @n of its points @obj (n×3, object frame, LUT units) seen at @uv (n×2,
  * px in the distorted image, OpenCV convention): distortion removed with @cam, then one of
  * OpenCV's solvers (not TP_SOLVER_APRILTAG, which is for tags). @out receives object -> camera.
+ * The pose passes tp_pnp_check_pose with no RMS bound (finite, in front), else FALSE.
  * For calibration and registration code that has points rather than detections. */
 TP_API gboolean tp_pnp_solve_points (TpSolver solver, const TpCamera *cam, const double *obj,
     const double *uv, int n, TpPose *out, GError **error);
