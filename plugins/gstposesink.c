@@ -1,8 +1,10 @@
 /* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* gstposesink.c — posesink: one pose row per buffer, to a file or stdout.
  *
- * A thin wrapper over tp_pose_row_to_csv() / tp_pose_row_to_json(). Rows go through buffered
- * stdio, flushed at EOS and when the element stops, and after every row on stdout.
+ * A thin wrapper over tp_pose_row_to_csv() / tp_pose_row_to_json(). Each row (and the CSV
+ * header) reaches the kernel in one write(2) loop when its buffer is rendered, so a killed or
+ * crashed process loses at most the frame in flight and never leaves a torn row; a write that
+ * fails part-way (disk full) is cut back to the last whole row. No stdio buffering.
  */
 /**
  * SECTION:element-posesink
@@ -23,6 +25,13 @@
  * total-missing), counted in #GstTagposePoseSink:frames-missing, and summed up in a warning
  * at EOS.
  *
+ * Each row is written with write(2) as soon as its buffer is rendered, before the signal and
+ * the message: once the #GstTagposePoseSink::pose signal has been emitted for a frame, its row
+ * survives a SIGKILL or crash of the process. #GstTagposePoseSink:fsync also makes it survive a
+ * crash of the machine, at the cost of an fsync(2) per N rows. A full disk (ENOSPC, EFBIG,
+ * EDQUOT) posts a %GST_RESOURCE_ERROR_NO_SPACE_LEFT error naming the file, after cutting the
+ * file back to its last whole row: it stays a valid pose table.
+ *
  * ## Example launch line
  * |[
  * gst-launch-1.0 ... ! pnp tag-lut=array.lut camera=camera.yml ! madfuse ! \
@@ -41,8 +50,12 @@
 #include "gsttagposeproperty.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <glib/gstdio.h>
 #include <tagpose/tagpose.h>
 #include <tagpose-meta.h>
@@ -58,6 +71,7 @@ enum
   PROP_POST_MESSAGES,
   PROP_FRAME_NUMBERS,
   PROP_FRAMES_MISSING,
+  PROP_FSYNC,
 };
 
 enum
@@ -69,6 +83,7 @@ enum
 #define DEFAULT_FORMAT GST_TAGPOSE_POSE_SINK_FORMAT_CSV
 #define DEFAULT_POST_MESSAGES TRUE
 #define DEFAULT_FRAME_NUMBERS GST_TAGPOSE_POSE_SINK_FRAME_NUMBERS_AUTO
+#define DEFAULT_FSYNC 0
 
 static guint signals[N_SIGNALS];
 
@@ -94,12 +109,18 @@ struct _GstTagposePoseSink
   gint format;                  /* GstTagposePoseSinkFormat */
   gint frame_numbers;           /* GstTagposePoseSinkFrameNumbers */
   gboolean post_messages;
+  guint fsync_rows;             /* rows per fsync(2), 0: never */
   gboolean running;
   guint64 frames_missing;       /* since start */
 
   /* Streaming thread (and start/stop) only. */
-  FILE *file;                   /* owned, or stdout */
+  gint fd;                      /* owned, or STDOUT_FILENO; -1 when not running */
   gchar *file_name;             /* for messages: the location or "stdout" */
+  gboolean can_cut;             /* a regular file opened here: ftruncate() can drop a torn row */
+  guint64 whole_bytes;          /* file size up to the end of the last whole row */
+  guint64 n_written;            /* rows written since start */
+  guint rows_unsynced;          /* rows written since the last fsync(2) */
+  gboolean write_failed;        /* an error was posted: no more rows until restart */
   GstTagposePoseSinkFormat active_format;
   GstTagposePoseSinkFrameNumbers active_frame_numbers;
   guint64 n_rendered;           /* buffers rendered since start */
@@ -202,6 +223,9 @@ gst_tagpose_pose_sink_set_property (GObject * object, guint prop_id,
     case PROP_FRAME_NUMBERS:
       taken = set_fixed_enum (self, pspec, &self->frame_numbers, value, &in_use, &requested);
       break;
+    case PROP_FSYNC:
+      self->fsync_rows = g_value_get_uint (value);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
@@ -236,6 +260,9 @@ gst_tagpose_pose_sink_get_property (GObject * object, guint prop_id,
     case PROP_FRAMES_MISSING:
       g_value_set_uint64 (value, self->frames_missing);
       break;
+    case PROP_FSYNC:
+      g_value_set_uint (value, self->fsync_rows);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
@@ -245,26 +272,105 @@ gst_tagpose_pose_sink_get_property (GObject * object, guint prop_id,
 
 /* ---- Output ---- */
 
-/* Writes @len bytes of @data; on failure posts an error naming the file. */
-static gboolean
-write_bytes (GstTagposePoseSink * self, const gchar * data, gsize len)
+/* Posts the error for a failed write(2) or fsync(2) (errno @err) of "@what"; @cut_note says
+ * what became of a row written in part. */
+static void
+post_write_error (GstTagposePoseSink * self, const gchar * what, gint err,
+    const gchar * cut_note)
 {
-  if (fwrite (data, 1, len, self->file) == len && !ferror (self->file))
+  if (err == ENOSPC || err == EFBIG || err == EDQUOT)
+    GST_ELEMENT_ERROR (self, RESOURCE, NO_SPACE_LEFT,
+        ("No space left to write \"%s\" (%s): it keeps its %" G_GUINT64_FORMAT
+            " whole rows%s.", self->file_name, g_strerror (err), self->n_written, cut_note),
+        ("%s failed after %" G_GUINT64_FORMAT " bytes", what, self->whole_bytes));
+  else
+    GST_ELEMENT_ERROR (self, RESOURCE, WRITE,
+        ("Could not write to \"%s\" (%s)%s.", self->file_name, g_strerror (err), cut_note),
+        ("%s failed after %" G_GUINT64_FORMAT " bytes", what, self->whole_bytes));
+}
+
+/* Writes @len bytes of @data, a whole row (or the header), with as many write(2) calls as it
+ * takes (short writes, EINTR). If one fails after part of the row went out, the file is cut
+ * back to its last whole row so that it stays parseable. On failure posts an error naming the
+ * file. */
+static gboolean
+write_whole (GstTagposePoseSink * self, const gchar * data, gsize len)
+{
+  const gchar *cut_note = "";
+  gsize done = 0;
+  gint err = 0;
+
+  /* Anything printed to stdout through stdio (gst-launch's messages) comes first. */
+  if (self->fd == STDOUT_FILENO)
+    fflush (stdout);
+  while (done < len) {
+    gssize n = write (self->fd, data + done, len - done);
+
+    if (n > 0) {
+      done += n;
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
+      err = n < 0 ? errno : EIO;        /* write() of a regular file does not return 0 */
+      break;
+    }
+  }
+  if (done == len) {
+    self->whole_bytes += len;
     return TRUE;
-  GST_ELEMENT_ERROR (self, RESOURCE, WRITE,
-      ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+  }
+
+  if (done > 0) {
+    if (self->can_cut && ftruncate (self->fd, self->whole_bytes) == 0
+        && lseek (self->fd, self->whole_bytes, SEEK_SET) == (off_t) self->whole_bytes)
+      cut_note = ", the part of the next row written was removed";
+    else
+      cut_note = ", followed by part of the next row (it could not be removed)";
+  }
+  post_write_error (self, "write()", err, cut_note);
+  self->write_failed = TRUE;
   return FALSE;
 }
 
-/* Pushes buffered rows to the file; on failure posts an error naming the file. */
+/* fsync(2)s the file if rows were written since the last time. Files that cannot be synced
+ * (a pipe or terminal on stdout) are passed over. */
 static gboolean
-flush_file (GstTagposePoseSink * self)
+sync_file (GstTagposePoseSink * self)
 {
-  if (fflush (self->file) == 0)
+  if (self->rows_unsynced == 0)
     return TRUE;
-  GST_ELEMENT_ERROR (self, RESOURCE, WRITE,
-      ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+  self->rows_unsynced = 0;
+  if (fsync (self->fd) == 0)
+    return TRUE;
+  if (errno == EINVAL || errno == EROFS || errno == ENOTSUP) {
+    GST_DEBUG_OBJECT (self, "\"%s\" cannot be synced: %s", self->file_name,
+        g_strerror (errno));
+    return TRUE;
+  }
+  post_write_error (self, "fsync()", errno, "");
+  self->write_failed = TRUE;
   return FALSE;
+}
+
+/* The fsync property (rows per fsync, 0: never). */
+static guint
+get_fsync_rows (GstTagposePoseSink * self)
+{
+  guint rows;
+
+  GST_OBJECT_LOCK (self);
+  rows = self->fsync_rows;
+  GST_OBJECT_UNLOCK (self);
+  return rows;
+}
+
+static void
+close_file (GstTagposePoseSink * self)
+{
+  if (self->fd >= 0 && self->fd != STDOUT_FILENO && close (self->fd) != 0)
+    GST_ELEMENT_ERROR (self, RESOURCE, CLOSE,
+        ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
+  self->fd = -1;
 }
 
 static gboolean
@@ -272,6 +378,7 @@ gst_tagpose_pose_sink_start (GstBaseSink * sink)
 {
   GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
   gchar *location;
+  struct stat st;
 
   GST_OBJECT_LOCK (self);
   location = g_strdup (self->location);
@@ -281,20 +388,27 @@ gst_tagpose_pose_sink_start (GstBaseSink * sink)
   self->running = TRUE;
   GST_OBJECT_UNLOCK (self);
 
+  self->can_cut = FALSE;
   if (location == NULL) {
-    self->file = stdout;
+    self->fd = STDOUT_FILENO;
     self->file_name = g_strdup ("stdout");
   } else {
-    self->file = g_fopen (location, "w");
+    self->fd = g_open (location, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
     self->file_name = location;
     location = NULL;
-    if (self->file == NULL) {
+    if (self->fd < 0) {
       GST_ELEMENT_ERROR (self, RESOURCE, OPEN_WRITE,
           ("Could not open file \"%s\" for writing.", self->file_name),
           GST_ERROR_SYSTEM);
       goto fail;
     }
+    /* Truncated just now, so the file is what this element writes. */
+    self->can_cut = fstat (self->fd, &st) == 0 && S_ISREG (st.st_mode);
   }
+  self->whole_bytes = 0;
+  self->n_written = 0;
+  self->rows_unsynced = 0;
+  self->write_failed = FALSE;
   self->n_rendered = 0;
   self->first_pts = GST_CLOCK_TIME_NONE;
   self->have_last_frame = FALSE;
@@ -302,15 +416,15 @@ gst_tagpose_pose_sink_start (GstBaseSink * sink)
   if (self->active_format == GST_TAGPOSE_POSE_SINK_FORMAT_CSV) {
     g_string_assign (self->line, tp_pose_csv_header ());
     g_string_append_c (self->line, '\n');
-    if (!write_bytes (self, self->line->str, self->line->len))
+    if (!write_whole (self, self->line->str, self->line->len))
       goto fail;
   }
   return TRUE;
 
 fail:
-  if (self->file != NULL && self->file != stdout)
-    fclose (self->file);
-  self->file = NULL;
+  if (self->fd >= 0 && self->fd != STDOUT_FILENO)
+    close (self->fd);
+  self->fd = -1;
   g_clear_pointer (&self->file_name, g_free);
   GST_OBJECT_LOCK (self);
   self->running = FALSE;
@@ -323,13 +437,10 @@ gst_tagpose_pose_sink_stop (GstBaseSink * sink)
 {
   GstTagposePoseSink *self = GST_TAGPOSE_POSE_SINK (sink);
 
-  if (self->file != NULL) {
-    if (self->file == stdout)
-      flush_file (self);
-    else if (fclose (self->file) != 0)
-      GST_ELEMENT_ERROR (self, RESOURCE, CLOSE,
-          ("Could not write to \"%s\".", self->file_name), GST_ERROR_SYSTEM);
-    self->file = NULL;
+  if (self->fd >= 0) {
+    if (get_fsync_rows (self) > 0)
+      sync_file (self);
+    close_file (self);
   }
   g_clear_pointer (&self->file_name, g_free);
 
@@ -378,7 +489,8 @@ gst_tagpose_pose_sink_event (GstBaseSink * sink, GstEvent * event)
 
   if (GST_EVENT_TYPE (event) == GST_EVENT_EOS) {
     warn_frames_missing (self);
-    if (!flush_file (self)) {
+    /* The rows are with the kernel already; with fsync set, on the disk too. */
+    if (get_fsync_rows (self) > 0 && !sync_file (self)) {
       gst_event_unref (event);
       return FALSE;
     }
@@ -536,8 +648,12 @@ gst_tagpose_pose_sink_render (GstBaseSink * sink, GstBuffer * buffer)
   GstStructure *s;
   gboolean post;
   gboolean numbered;
+  guint fsync_rows;
   TpPoseRow row;
 
+  /* After a failed write the file ends at its last whole row; a later row would leave a gap. */
+  if (self->write_failed)
+    return GST_FLOW_ERROR;
   row.frame = frame_number (self, buffer, &numbered);
   if (numbered)
     check_frame_gap (self, row.frame);
@@ -552,15 +668,17 @@ gst_tagpose_pose_sink_render (GstBaseSink * sink, GstBuffer * buffer)
     tp_pose_row_to_csv (&row, self->line);
   else
     tp_pose_row_to_json (&row, self->line);
-  if (!write_bytes (self, self->line->str, self->line->len))
+  if (!write_whole (self, self->line->str, self->line->len))
     return GST_FLOW_ERROR;
-  /* On stdout someone is watching: each row as it comes. */
-  if (self->file == stdout && !flush_file (self))
-    return GST_FLOW_ERROR;
+  self->n_written++;
+  self->rows_unsynced++;
 
   GST_OBJECT_LOCK (self);
   post = self->post_messages;
+  fsync_rows = self->fsync_rows;
   GST_OBJECT_UNLOCK (self);
+  if (fsync_rows > 0 && self->rows_unsynced >= fsync_rows && !sync_file (self))
+    return GST_FLOW_ERROR;
 
   s = row_to_structure (&row);
   g_signal_emit (self, signals[SIGNAL_POSE], 0, s);
@@ -624,6 +742,13 @@ gst_tagpose_pose_sink_class_init (GstTagposePoseSinkClass * klass)
       g_param_spec_uint64 ("frames-missing", "Frames missing",
           "Frames lost upstream since start: the gaps in the frame numbers", 0,
           G_MAXUINT64, 0, G_PARAM_READABLE | G_PARAM_STATIC_STRINGS));
+  g_object_class_install_property (gobject_class, PROP_FSYNC,
+      g_param_spec_uint ("fsync", "fsync",
+          "Rows per fsync(2) of the file: 0 never (rows survive a crash or kill of the "
+          "process, not of the machine), 1 every row, N every N rows; also at EOS and stop "
+          "when not 0. Each fsync costs a disk flush (see docs/ELEMENTS.md)",
+          0, G_MAXUINT, DEFAULT_FSYNC,
+          G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING));
 
   /**
    * GstTagposePoseSink::pose:
@@ -661,6 +786,8 @@ gst_tagpose_pose_sink_init (GstTagposePoseSink * self)
   self->format = DEFAULT_FORMAT;
   self->post_messages = DEFAULT_POST_MESSAGES;
   self->frame_numbers = DEFAULT_FRAME_NUMBERS;
+  self->fsync_rows = DEFAULT_FSYNC;
+  self->fd = -1;
   self->fps_d = 1;
   self->line = g_string_new (NULL);
   /* A data sink: write rows as they come, not against the clock. */

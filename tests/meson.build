@@ -39,6 +39,7 @@ unit_tests = {
   'test-fakecam' : [true, 'tagpose-fakecam' in tools ? [tagpose_sim_dep, aravis_dep] : [disabler()], 'pipeline'],   # ArvCamera of aravissrc, for its trigger
   'test-tool-design' : [false, 'tagpose-design' in tools ? [tagpose_setup_dep] : [disabler()], 'tools'],
   'test-tool-bench' : [false, 'tagpose-bench' in tools ? [] : [disabler()], 'tools'],
+  'test-tool-score' : [false, 'tagpose-score' in tools ? [] : [disabler()], 'tools'],
 }
 
 foreach name, spec : unit_tests

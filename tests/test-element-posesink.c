@@ -6,11 +6,15 @@
 #include <setjmp.h>
 #include <cmocka.h>
 
+#include <errno.h>
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 #include <fcntl.h>
 #include <unistd.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
 #include <glib/gstdio.h>
 #include <gst/gst.h>
 #include <gst/check/gstharness.h>
@@ -19,6 +23,8 @@
 #include "tagpose-meta.h"
 #include "tp-test-util.h"
 #include "tp-test-gst.h"
+
+#define HEADER_LINE "frame,pts_ns,tags_used,tags_rejected,x,y,z,rx,ry,rz,qw,qx,qy,qz,rms_px\n"
 
 /* The kinds of buffer the sink must handle, one per row of the standard sequence. */
 typedef enum {
@@ -440,21 +446,37 @@ test_bad_location (void **state)
   gst_object_unref (sink);
 }
 
-/* A device that refuses the data: the error at EOS names the file. */
+/* A device that is always full (/dev/full, ENOSPC): the CSV header fails the start, a JSON row
+ * its buffer, each with GST_RESOURCE_ERROR_NO_SPACE_LEFT naming the file — at once, not at
+ * EOS; after the error no more rows are taken. */
 static void
 test_write_error (void **state)
 {
   const char *path = "/dev/full";
+  GstElement *sink;
   GstHarness *h;
   GstBus *bus = gst_bus_new ();
 
   if (!g_file_test (path, G_FILE_TEST_EXISTS))
     skip ();
-  h = new_harness (path, NULL);
+  sink = gst_element_factory_make ("posesink", NULL);
+  gst_element_set_bus (sink, bus);
+  g_object_set (sink, "location", path, NULL);
+  assert_int_equal (gst_element_set_state (sink, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  assert_error_names (bus, GST_RESOURCE_ERROR, GST_RESOURCE_ERROR_NO_SPACE_LEFT, path);
+  assert_int_equal (gst_element_set_state (sink, GST_STATE_NULL), GST_STATE_CHANGE_SUCCESS);
+  gst_element_set_bus (sink, NULL);
+  gst_object_unref (sink);
+  /* and basesink's "Failed to start" */
+  gst_bus_set_flushing (bus, TRUE);
+  gst_bus_set_flushing (bus, FALSE);
+
+  h = new_harness (path, "jsonl");
   gst_element_set_bus (h->element, bus);
-  assert_int_equal (gst_harness_push (h, make_buffer (FUSED_VALID, 0)), GST_FLOW_OK);
-  assert_false (gst_harness_push_event (h, gst_event_new_eos ()));
-  assert_error_names (bus, GST_RESOURCE_ERROR, GST_RESOURCE_ERROR_WRITE, path);
+  assert_int_equal (gst_harness_push (h, make_buffer (FUSED_VALID, 0)), GST_FLOW_ERROR);
+  assert_error_names (bus, GST_RESOURCE_ERROR, GST_RESOURCE_ERROR_NO_SPACE_LEFT, path);
+  assert_int_equal (gst_harness_push (h, make_buffer (FUSED_VALID, 0)), GST_FLOW_ERROR);
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_ERROR));
   gst_element_set_bus (h->element, NULL);
   gst_object_unref (bus);
   gst_harness_teardown (h);
@@ -762,9 +784,552 @@ test_offset_numbers (void **state)
   g_free (dir);
 }
 
-int
-main (void)
+/* Each row is in the file, whole, as soon as its buffer has been rendered: nothing waits in a
+ * buffer of the process (stdio held 4 KB, lost on a kill). Read through another descriptor
+ * after every push, the file holds exactly the rows so far, CSV and JSON lines. */
+static void
+test_rows_in_file_when_rendered (void **state)
 {
+  const char *formats[] = { "csv", "jsonl" };
+
+  for (guint k = 0; k < G_N_ELEMENTS (formats); k++) {
+    char *dir = tp_test_tmpdir ();
+    char *path = g_build_filename (dir, "p.out", NULL);
+    GstHarness *h = new_harness (path, formats[k]);
+    GString *expected = g_string_new (k == 0 ? HEADER_LINE : "");
+    char *contents;
+
+    contents = read_file (path);
+    assert_string_equal (contents, expected->str);
+    g_free (contents);
+    for (int i = 0; i < 40; i++) {
+      TpPoseRow row = expected_row (FUSED_VALID, i, (gint64) i * GST_MSECOND);
+
+      assert_int_equal (gst_harness_push (h, make_buffer (FUSED_VALID, i * GST_MSECOND)),
+          GST_FLOW_OK);
+      (k == 0 ? tp_pose_row_to_csv : tp_pose_row_to_json) (&row, expected);
+      contents = read_file (path);
+      if (strcmp (contents, expected->str) != 0)
+        fail_msg ("%s: after %d rows the file holds %zu bytes, not the %zu of the rows",
+            formats[k], i + 1, strlen (contents), expected->len);
+      g_free (contents);
+    }
+    gst_harness_teardown (h);
+    g_string_free (expected, TRUE);
+    g_free (path);
+    tp_test_rmtree (dir);
+    g_free (dir);
+  }
+}
+
+/* fsync: 0 by default, any guint, changeable while playing; rows are the same with it, and
+ * a descriptor that cannot be synced (a pipe on stdout) is no error. */
+static void
+test_fsync_property (void **state)
+{
+  char *dir = tp_test_tmpdir ();
+  char *path = g_build_filename (dir, "p.csv", NULL);
+  GstHarness *h = new_harness (path, NULL);
+  GstBus *bus = gst_bus_new ();
+  GParamSpec *pspec = g_object_class_find_property (G_OBJECT_GET_CLASS (h->element), "fsync");
+  GString *expected = g_string_new (HEADER_LINE);
+  int saved, pipe_fds[2];
+  guint fsync_rows = 99;
+  char *contents, buf[4096];
+  gssize n;
+
+  assert_non_null (pspec);
+  assert_int_equal (G_PARAM_SPEC_VALUE_TYPE (pspec), G_TYPE_UINT);
+  assert_int_equal (G_PARAM_SPEC_UINT (pspec)->minimum, 0);
+  assert_int_equal (G_PARAM_SPEC_UINT (pspec)->maximum, G_MAXUINT);
+  assert_true (pspec->flags & GST_PARAM_MUTABLE_PLAYING);
+  g_object_get (h->element, "fsync", &fsync_rows, NULL);
+  assert_int_equal (fsync_rows, 0);
+
+  gst_element_set_bus (h->element, bus);
+  for (int i = 0; i < 7; i++) {
+    TpPoseRow row = expected_row (JOINT_VALID, i, (gint64) i * GST_MSECOND);
+
+    g_object_set (h->element, "fsync", (guint) (i < 3 ? 1 : 3), NULL);
+    assert_int_equal (gst_harness_push (h, make_buffer (JOINT_VALID, i * GST_MSECOND)),
+        GST_FLOW_OK);
+    tp_pose_row_to_csv (&row, expected);
+  }
+  assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+  contents = read_file (path);
+  assert_string_equal (contents, expected->str);
+  g_free (contents);
+  gst_element_set_bus (h->element, NULL);
+  gst_harness_teardown (h);
+
+  /* stdout on a pipe: fsync(2) gives EINVAL, passed over. */
+  assert_int_equal (pipe (pipe_fds), 0);
+  saved = dup (STDOUT_FILENO);
+  fflush (stdout);
+  assert_true (dup2 (pipe_fds[1], STDOUT_FILENO) >= 0);
+  close (pipe_fds[1]);
+  h = new_harness (NULL, "jsonl");
+  gst_element_set_bus (h->element, bus);
+  g_object_set (h->element, "fsync", 1u, NULL);
+  assert_int_equal (gst_harness_push (h, make_buffer (NO_META, 0)), GST_FLOW_OK);
+  assert_true (gst_harness_push_event (h, gst_event_new_eos ()));
+  gst_element_set_bus (h->element, NULL);
+  gst_harness_teardown (h);
+  fflush (stdout);
+  assert_true (dup2 (saved, STDOUT_FILENO) >= 0);
+  close (saved);
+  n = read (pipe_fds[0], buf, sizeof buf - 1);
+  close (pipe_fds[0]);
+  assert_true (n > 0);
+  buf[n] = '\0';
+  assert_true (g_str_has_prefix (buf, "{\"frame\":0,"));
+  assert_null (gst_bus_pop_filtered (bus, GST_MESSAGE_ERROR));
+
+  gst_object_unref (bus);
+  g_string_free (expected, TRUE);
+  g_free (path);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
+/* ---- Rows and their files in child processes: kills and full disks ---- */
+
+/* The buffer a writer child pushes as frame @i: a fused pose that moves with @i, so that no
+ * two rows are alike. */
+static GstBuffer *
+child_buffer (guint64 i)
+{
+  GstBuffer *buf = make_buffer (FUSED_VALID, i * 33 * GST_MSECOND);
+  TagposePoseMeta *meta = gst_buffer_get_tagpose_pose_meta (buf);
+
+  tp_pose_from_xyz_euler_deg (1.25 + 1e-3 * i, -2.5, 73.173 - 1e-4 * i, 1.5, -2.25, 0.01 * i,
+      &meta->fused);
+  return buf;
+}
+
+/* The text of the rows of frames 0 .. @n - 1 of child_buffer() in @format, with the CSV
+ * header. */
+static GString *
+child_rows_text (const char *format, guint64 n)
+{
+  gboolean csv = strcmp (format, "csv") == 0;
+  GString *text = g_string_new (csv ? HEADER_LINE : "");
+
+  for (guint64 i = 0; i < n; i++) {
+    TpPoseRow row = expected_row (FUSED_VALID, i, (gint64) (i * 33 * GST_MSECOND));
+    tp_pose_from_xyz_euler_deg (1.25 + 1e-3 * i, -2.5, 73.173 - 1e-4 * i, 1.5, -2.25, 0.01 * i,
+        &row.pose);
+    (csv ? tp_pose_row_to_csv : tp_pose_row_to_json) (&row, text);
+  }
+  return text;
+}
+
+/* What the writer child's streaming thread and bus tell its main thread. */
+typedef struct {
+  GMutex lock;
+  GCond changed;
+  gboolean have_done;
+  guint64 done;           /* frame of the last "pose" signal */
+  GstMessage *error;      /* the first error posted, owned */
+} ChildState;
+
+static void
+write_line_to_stdout (const char *text)
+{
+  gsize len = strlen (text), done = 0;
+
+  while (done < len) {
+    gssize n = write (STDOUT_FILENO, text + done, len - done);
+    if (n < 0 && errno == EINTR)
+      continue;
+    if (n <= 0)
+      _exit (3);
+    done += n;
+  }
+}
+
+/* The "pose" signal, emitted after the row was written: reports the frame on stdout (the
+ * parent's proof that the row is done) and wakes the main thread. */
+static void
+child_on_pose (GstElement *sink, const GstStructure *s, gpointer data)
+{
+  ChildState *st = data;
+  guint64 frame = 0;
+  char text[32];
+
+  if (!gst_structure_get_uint64 (s, "frame", &frame))
+    _exit (3);
+  g_snprintf (text, sizeof text, "%" G_GUINT64_FORMAT "\n", frame);
+  write_line_to_stdout (text);
+  g_mutex_lock (&st->lock);
+  st->have_done = TRUE;
+  st->done = frame;
+  g_cond_signal (&st->changed);
+  g_mutex_unlock (&st->lock);
+}
+
+static GstBusSyncReply
+child_on_message (GstBus *bus, GstMessage *msg, gpointer data)
+{
+  ChildState *st = data;
+
+  if (GST_MESSAGE_TYPE (msg) == GST_MESSAGE_ERROR) {
+    g_mutex_lock (&st->lock);
+    if (st->error == NULL)
+      st->error = gst_message_ref (msg);
+    g_cond_signal (&st->changed);
+    g_mutex_unlock (&st->lock);
+  }
+  return GST_BUS_PASS;
+}
+
+/* The child's side of the kill and disk-full tests (this binary run with --write-rows PATH
+ * FORMAT FSIZE_LIMIT N): appsrc ! posesink writes the rows of child_buffer() to PATH, frame by
+ * frame (the next buffer once the last row is done), printing each frame done. N = 0: until
+ * killed. FSIZE_LIMIT > 0: the file size limit (RLIMIT_FSIZE, SIGXFSZ ignored, so writes beyond
+ * it fail with EFBIG). Prints "error: CODE: MESSAGE" and exits 1 on an error, exits 0 at EOS. */
+static int
+write_rows_child (const char *path, const char *format, const char *fsize_limit,
+    const char *n_rows)
+{
+  guint64 limit = g_ascii_strtoull (fsize_limit, NULL, 10);
+  guint64 n = g_ascii_strtoull (n_rows, NULL, 10);
+  GError *error = NULL;
+  GstElement *pipe = gst_parse_launch ("appsrc name=src format=time "
+      "caps=video/x-raw,format=GRAY8,width=8,height=8,framerate=30/1 "
+      "! posesink name=sink frame-numbers=count post-messages=false", &error);
+  GstElement *src, *sink;
+  GstBus *bus;
+  ChildState st = { 0 };
+  int status = 0;
+
+  if (pipe == NULL) {
+    g_print ("error: cannot parse: %s\n", error->message);
+    return 1;
+  }
+  src = gst_bin_get_by_name (GST_BIN (pipe), "src");
+  sink = gst_bin_get_by_name (GST_BIN (pipe), "sink");
+  g_object_set (sink, "location", path, NULL);
+  gst_util_set_object_arg (G_OBJECT (sink), "format", format);
+  g_mutex_init (&st.lock);
+  g_cond_init (&st.changed);
+  g_signal_connect (sink, "pose", G_CALLBACK (child_on_pose), &st);
+  bus = gst_element_get_bus (pipe);
+  gst_bus_set_sync_handler (bus, child_on_message, &st, NULL);
+  if (limit > 0) {
+    struct rlimit rl = { limit, limit };
+    signal (SIGXFSZ, SIG_IGN);
+    if (setrlimit (RLIMIT_FSIZE, &rl) != 0) {
+      g_print ("error: setrlimit: %s\n", g_strerror (errno));
+      return 1;
+    }
+  }
+
+  gst_element_set_state (pipe, GST_STATE_PLAYING);
+  for (guint64 i = 0; n == 0 || i < n; i++) {
+    GstBuffer *buf = child_buffer (i);
+    GstFlowReturn ret;
+    gboolean stop;
+
+    g_signal_emit_by_name (src, "push-buffer", buf, &ret);
+    gst_buffer_unref (buf);
+    g_mutex_lock (&st.lock);
+    while (st.error == NULL && ret == GST_FLOW_OK && !(st.have_done && st.done == i))
+      g_cond_wait (&st.changed, &st.lock);
+    stop = st.error != NULL || ret != GST_FLOW_OK;
+    g_mutex_unlock (&st.lock);
+    if (stop)
+      break;
+  }
+  if (st.error == NULL) {
+    GstFlowReturn ret;
+    GstMessage *msg;
+
+    g_signal_emit_by_name (src, "end-of-stream", &ret);
+    msg = gst_bus_timed_pop_filtered (bus, GST_CLOCK_TIME_NONE,
+        GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
+    gst_message_unref (msg);
+  }
+  if (st.error != NULL) {
+    gchar *debug = NULL;
+    gst_message_parse_error (st.error, &error, &debug);
+    g_print ("error: %s %d: %s (%s)\n", g_quark_to_string (error->domain), error->code,
+        error->message, debug);
+    g_clear_error (&error);
+    g_free (debug);
+    gst_message_unref (st.error);
+    status = 1;
+  }
+  gst_element_set_state (pipe, GST_STATE_NULL);
+  gst_bus_set_sync_handler (bus, NULL, NULL, NULL);
+  gst_object_unref (bus);
+  gst_object_unref (src);
+  gst_object_unref (sink);
+  gst_object_unref (pipe);
+  g_mutex_clear (&st.lock);
+  g_cond_clear (&st.changed);
+  return status;
+}
+
+/* In a child before exec: a pending alarm survives exec and kills a hung child; no core
+ * files from the crash cases. */
+static void
+child_setup (gpointer data)
+{
+  struct rlimit no_core = { 0, 0 };
+  setrlimit (RLIMIT_CORE, &no_core);
+  alarm (TP_TEST_HANG_GUARD_S);
+}
+
+/* Checks that @path holds exactly the rows of frames 0 .. n - 1 of child_buffer() in @format,
+ * with n in [@n_min, @n_max]: whole rows only, none missing, none torn. CSV files also load
+ * with tp_pose_csv_load_full() without a warning. Returns n. */
+static guint64
+assert_child_rows (const char *path, const char *format, guint64 n_min, guint64 n_max)
+{
+  char *contents = read_file (path);
+  gsize len = strlen (contents);
+  GString *want = child_rows_text (format, n_max);
+  guint64 n = G_MAXUINT64;
+
+  for (guint64 k = n_min; k <= n_max && n == G_MAXUINT64; k++) {
+    GString *rows = child_rows_text (format, k);
+    if (rows->len == len && memcmp (rows->str, contents, len) == 0)
+      n = k;
+    g_string_free (rows, TRUE);
+  }
+  if (n == G_MAXUINT64)
+    fail_msg ("%s: %zu bytes, not the rows of %" G_GUINT64_FORMAT " to %" G_GUINT64_FORMAT
+        " frames (%zu bytes for %" G_GUINT64_FORMAT "); it ends with '%s'", path, len, n_min,
+        n_max, want->len, n_max, len > 60 ? contents + len - 60 : contents);
+  if (strcmp (format, "csv") == 0) {
+    GError *error = NULL;
+    char *warning = NULL;
+    GArray *rows = tp_pose_csv_load_full (path, TP_POSE_CSV_LOAD_UNIQUE_FRAMES, &warning,
+        &error);
+    g_assert_no_error (error);
+    assert_null (warning);
+    assert_int_equal (rows->len, n);
+    g_array_unref (rows);
+  }
+  g_string_free (want, TRUE);
+  g_free (contents);
+  return n;
+}
+
+/* Reads lines of frame numbers from @fd until one is at least @until (G_MAXUINT64: to the
+ * end); returns FALSE at the end of the output before that. *@last gets the last frame read
+ * (G_MAXUINT64 if none). */
+static gboolean
+read_frames (int fd, GString *pending, guint64 until, guint64 *last)
+{
+  char buf[4096];
+
+  for (;;) {
+    char *nl;
+    gssize n;
+
+    while ((nl = strchr (pending->str, '\n')) != NULL) {
+      *nl = '\0';
+      if (g_ascii_isdigit (pending->str[0]))
+        *last = g_ascii_strtoull (pending->str, NULL, 10);
+      g_string_erase (pending, 0, nl + 1 - pending->str);
+      if (until != G_MAXUINT64 && *last != G_MAXUINT64 && *last >= until)
+        return TRUE;
+    }
+    n = read (fd, buf, sizeof buf);
+    if (n < 0 && errno == EINTR)
+      continue;
+    if (n <= 0)
+      return FALSE;
+    g_string_append_len (pending, buf, n);
+  }
+}
+
+/* A writer child killed by @sig once it has reported @k rows done (not at a chosen byte:
+ * wherever its streaming thread is then): the file holds every row reported done, at most
+ * one more (written, not yet reported), and nothing torn. The old stdio sink lost all rows
+ * not yet flushed (the last 4 KB at least) and tore the last one. */
+static void
+check_killed_writer (const char *format, int sig, guint64 k)
+{
+  char *dir = tp_test_tmpdir ();
+  char *path = g_build_filename (dir, "poses.out", NULL);
+  char *self = g_file_read_link ("/proc/self/exe", NULL);
+  char *argv[] = { self, (char *) "--write-rows", path, (char *) format, (char *) "0",
+    (char *) "0", NULL };
+  GString *pending = g_string_new (NULL);
+  guint64 last = G_MAXUINT64;
+  GError *error = NULL;
+  GPid pid;
+  int out_fd, status;
+
+  assert_non_null (self);
+  if (!g_spawn_async_with_pipes (NULL, argv, NULL, G_SPAWN_DO_NOT_REAP_CHILD, child_setup, NULL,
+          &pid, NULL, &out_fd, NULL, &error))
+    fail_msg ("cannot run %s: %s", self, error->message);
+  if (!read_frames (out_fd, pending, k, &last)) {
+    kill (pid, SIGKILL);
+    waitpid (pid, &status, 0);
+    fail_msg ("the writer ended after frame %" G_GINT64_FORMAT " (wait status 0x%x)",
+        (gint64) last, status);
+  }
+  assert_int_equal (kill (pid, sig), 0);
+  read_frames (out_fd, pending, G_MAXUINT64, &last);
+  close (out_fd);
+  assert_int_equal (waitpid (pid, &status, 0), pid);
+  if (!WIFSIGNALED (status) || WTERMSIG (status) != sig)
+    fail_msg ("the writer was not ended by signal %d (wait status 0x%x)", sig, status);
+  g_spawn_close_pid (pid);
+
+  assert_true (last >= k);
+  printf ("%s, signal %d: %" G_GUINT64_FORMAT " rows in the file, %" G_GUINT64_FORMAT
+      " reported done\n", format, sig, assert_child_rows (path, format, last + 1, last + 2),
+      last + 1);
+
+  g_string_free (pending, TRUE);
+  g_free (self);
+  g_free (path);
+  tp_test_rmtree (dir);
+  g_free (dir);
+}
+
+static void
+test_killed_writer_keeps_whole_rows (void **state)
+{
+  /* 100 rows are 17 KB of CSV: four 4-KB stdio buffers. */
+  check_killed_writer ("csv", SIGKILL, 100);
+  check_killed_writer ("csv", SIGTERM, 100);
+  check_killed_writer ("csv", SIGABRT, 100);
+  check_killed_writer ("jsonl", SIGKILL, 100);
+}
+
+/* Runs a writer child with @argv to its end; returns its wait status, its output in *@out. */
+static int
+run_writer (char **argv, char **out)
+{
+  GError *error = NULL;
+  int status = -1;
+
+  if (!g_spawn_sync (NULL, argv, NULL, G_SPAWN_DEFAULT, child_setup, NULL, out, NULL, &status,
+          &error))
+    fail_msg ("cannot run %s: %s", argv[0], error->message);
+  return status;
+}
+
+/* Checks the child's error line: the no-space code, naming @path. */
+static void
+assert_no_space_error (const char *out, const char *path)
+{
+  const char *line = strstr (out, "error: ");
+  char *want = g_strdup_printf ("error: %s %d: ", g_quark_to_string (GST_RESOURCE_ERROR),
+      GST_RESOURCE_ERROR_NO_SPACE_LEFT);
+
+  if (line == NULL || !g_str_has_prefix (line, want) || strstr (line, path) == NULL)
+    fail_msg ("no GST_RESOURCE_ERROR_NO_SPACE_LEFT naming %s in:\n%s", path, out);
+  g_free (want);
+}
+
+/* The file size limit is hit in the middle of a row (write(2) writes part of it, then fails
+ * with EFBIG): the error names the file, the part is cut off again, and the file holds exactly
+ * the rows that fitted whole — CSV and JSON lines. The old sink left the torn row, which made
+ * tagpose-score and tagpose-steps refuse the whole file. */
+static void
+test_file_size_limit_keeps_whole_rows (void **state)
+{
+  const char *formats[] = { "csv", "jsonl" };
+
+  for (guint k = 0; k < G_N_ELEMENTS (formats); k++) {
+    char *dir = tp_test_tmpdir ();
+    char *path = g_build_filename (dir, "poses.out", NULL);
+    char *self = g_file_read_link ("/proc/self/exe", NULL);
+    GString *ten = child_rows_text (formats[k], 10), *eleven = child_rows_text (formats[k], 11);
+    /* 37 bytes into row 10 */
+    char *limit = g_strdup_printf ("%zu", ten->len + 37);
+    char *argv[] = { self, (char *) "--write-rows", path, (char *) formats[k], limit,
+      (char *) "1000", NULL };
+    char *out = NULL;
+    int status;
+
+    assert_true (ten->len + 37 < eleven->len);
+    status = run_writer (argv, &out);
+    if (!WIFEXITED (status) || WEXITSTATUS (status) != 1)
+      fail_msg ("wait status 0x%x:\n%s", status, out);
+    assert_int_equal (assert_child_rows (path, formats[k], 0, 20), 10);
+    assert_no_space_error (out, path);
+
+    g_free (out);
+    g_free (limit);
+    g_string_free (ten, TRUE);
+    g_string_free (eleven, TRUE);
+    g_free (self);
+    g_free (path);
+    tp_test_rmtree (dir);
+    g_free (dir);
+  }
+}
+
+/* A real full file system (ENOSPC): a 16 KB tmpfs mounted in a private mount namespace
+ * (unshare -rm; skipped where that is not allowed). The file holds whole rows up to the
+ * last that fitted and the error names it. */
+static void
+test_full_disk_keeps_whole_rows (void **state)
+{
+  char *dir = tp_test_tmpdir ();
+  char *mount_dir = g_build_filename (dir, "full", NULL);
+  char *path = g_build_filename (mount_dir, "poses.csv", NULL);
+  char *copy = g_build_filename (dir, "copy.csv", NULL);
+  char *self = g_file_read_link ("/proc/self/exe", NULL);
+  char *unshare = g_find_program_in_path ("unshare");
+  char *argv[] = { unshare, (char *) "-rm", (char *) "sh", (char *) "-c",
+    (char *) "mount -t tmpfs -o size=16k tagpose-full \"$1\" || exit 77; echo mounted; "
+        "\"$2\" --write-rows \"$1/poses.csv\" csv 0 1000; s=$?; "
+        "cp \"$1/poses.csv\" \"$3\"; exit $s", (char *) "sh", mount_dir, self, copy, NULL };
+  const guint64 capacity = 16 * 1024;
+  char *out = NULL;
+  gboolean mounted;
+  int status = -1;
+
+  assert_int_equal (g_mkdir (mount_dir, 0700), 0);
+  if (unshare != NULL)
+    status = run_writer (argv, &out);
+  mounted = out != NULL && strstr (out, "mounted\n") != NULL;
+  if (mounted) {
+    GString *rows;
+    guint64 n;
+
+    if (!WIFEXITED (status) || WEXITSTATUS (status) != 1)
+      fail_msg ("wait status 0x%x:\n%s", status, out);
+    n = assert_child_rows (copy, "csv", 1, 1000);
+    assert_no_space_error (out, path);
+    /* Full, not stopped early: the next row would not have fitted. */
+    rows = child_rows_text ("csv", n + 1);
+    assert_true (rows->len > capacity);
+    printf ("16 KB tmpfs: %" G_GUINT64_FORMAT " whole rows\n", n);
+    g_string_free (rows, TRUE);
+  } else {
+    printf ("no tmpfs in a private mount namespace here (unshare -rm): skipped\n");
+  }
+
+  g_free (unshare);
+  g_free (out);
+  g_free (self);
+  g_free (copy);
+  g_free (path);
+  g_free (mount_dir);
+  tp_test_rmtree (dir);
+  g_free (dir);
+  if (!mounted)
+    skip ();
+}
+
+int
+main (int argc, char **argv)
+{
+  if (argc == 6 && strcmp (argv[1], "--write-rows") == 0) {
+    gst_init (NULL, NULL);
+    return write_rows_child (argv[2], argv[3], argv[4], argv[5]);
+  }
   const struct CMUnitTest tests[] = {
     cmocka_unit_test (test_csv),
     cmocka_unit_test (test_jsonl),
@@ -778,6 +1343,11 @@ main (void)
     cmocka_unit_test (test_bad_location),
     cmocka_unit_test (test_write_error),
     cmocka_unit_test (test_location_fixed_while_running),
+    cmocka_unit_test (test_rows_in_file_when_rendered),
+    cmocka_unit_test (test_fsync_property),
+    cmocka_unit_test (test_killed_writer_keeps_whole_rows),
+    cmocka_unit_test (test_file_size_limit_keeps_whole_rows),
+    cmocka_unit_test (test_full_disk_keeps_whole_rows),
   };
 
   gst_init (NULL, NULL);

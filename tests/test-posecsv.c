@@ -7,6 +7,7 @@
 #include <cmocka.h>
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "tp-test-util.h"
@@ -224,13 +225,14 @@ expect_parse_error (const char *path, const char *text, const char *line, const 
   char *prefix = g_strdup_printf ("%s:%s: ", path, line);
   GArray *rows;
 
-  write_file (path, text);
+  if (text != NULL)
+    write_file (path, text);
   rows = tp_pose_csv_load (path, &error);
   assert_null (rows);
   assert_non_null (error);
   if (!g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE) || !g_str_has_prefix (error->message, prefix)
       || strstr (error->message, what) == NULL)
-    fail_msg ("unexpected error '%s' for:\n%s", error->message, text);
+    fail_msg ("unexpected error '%s' for:\n%s", error->message, text ? text : "(the file)");
   g_error_free (error);
   g_free (prefix);
 }
@@ -242,7 +244,7 @@ test_load_malformed (void **state)
   const char *good = "1,2,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n";
   char *text;
 
-  expect_parse_error (f->path, "", "1", "header");
+  expect_parse_error (f->path, "", "1", "empty file");
   expect_parse_error (f->path, "frame,pts_ns,x\n", "1", "header");
   expect_parse_error (f->path, HEADER ",extra\n", "1", "header");
   /* line numbers count blank lines */
@@ -267,6 +269,202 @@ test_load_malformed (void **state)
   expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,,,,,,,,0.5\n", "2", "a pose needs");
   expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,,,,0.5,0,0,0,0.5\n", "2",
       "quaternion norm 0.5");
+}
+
+/* Writes @len bytes of @text (which may hold NUL bytes) to @path; no fsync (hundreds of
+ * files in a loop). */
+static void
+write_bytes (const char *path, const char *text, gsize len)
+{
+  FILE *f = fopen (path, "wb");
+
+  assert_non_null (f);
+  assert_int_equal (fwrite (text, 1, len, f), len);
+  assert_int_equal (fclose (f), 0);
+}
+
+/* Counts g_message()s of the "tagpose" domain and keeps the last. */
+static guint n_messages;
+static char *last_message;
+
+static void
+catch_message (const gchar *domain, GLogLevelFlags level, const gchar *message, gpointer data)
+{
+  n_messages++;
+  g_free (last_message);
+  last_message = g_strdup (message);
+}
+
+/* A last row cut at every byte (a writer killed mid-row, a full disk): the whole rows load and
+ * the cut one is dropped with a warning naming file and line — unless what is left of it is
+ * still a row (cut inside rms_px, the last field), which loads. The same cut followed by a
+ * newline, or by more rows, is an error. The old reader refused the file. */
+static void
+test_load_torn_last_line (void **state)
+{
+  Fixture *f = *state;
+  TpPoseRow r0 = example_row (), r1 = example_row ();
+  GString *whole = g_string_new (HEADER "\n");
+  char *prefix = g_strdup_printf ("%s:3: ", f->path);
+  GError *error = NULL;
+  gsize rows_end, last_comma;
+  guint n_dropped = 0;
+  guint handler;
+  GArray *rows;
+
+  r1.frame = 8;
+  tp_pose_row_to_csv (&r0, whole);
+  rows_end = whole->len;
+  tp_pose_row_to_csv (&r1, whole);
+  last_comma = strrchr (whole->str, ',') - whole->str;
+  for (gsize cut = rows_end + 1; cut < whole->len - 1; cut++) {
+    char *warning = NULL;
+    GString *text;
+
+    write_bytes (f->path, whole->str, cut);
+    rows = tp_pose_csv_load_full (f->path, TP_POSE_CSV_LOAD_DEFAULT, &warning, &error);
+    g_assert_no_error (error);
+    if (cut > last_comma) {
+      /* "...,0.03" is a row, rms_px cut short: nothing says it is torn */
+      assert_int_equal (rows->len, 2);
+      assert_null (warning);
+    } else {
+      assert_int_equal (rows->len, 1);
+      assert_true (g_array_index (rows, TpPoseRow, 0).frame == 7);
+      assert_non_null (warning);
+      if (!g_str_has_prefix (warning, prefix) || strstr (warning, "dropped") == NULL)
+        fail_msg ("cut at %zu: warning '%s'", cut, warning);
+      n_dropped++;
+    }
+    g_array_unref (rows);
+    g_free (warning);
+
+    /* with a newline, or more rows after it, the cut row is an error */
+    text = g_string_new_len (whole->str, cut);
+    g_string_append (text, cut > last_comma ? "\n1,2,3\n" : "\n");
+    write_bytes (f->path, text->str, text->len);
+    rows = tp_pose_csv_load_full (f->path, TP_POSE_CSV_LOAD_DEFAULT, NULL, &error);
+    assert_null (rows);
+    assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE));
+    assert_true (g_str_has_prefix (error->message, f->path));
+    g_clear_error (&error);
+    g_string_free (text, TRUE);
+  }
+  assert_true (n_dropped > 100);
+
+  /* tp_pose_csv_load() reports it with g_message() */
+  write_bytes (f->path, whole->str, rows_end + 20);
+  n_messages = 0;
+  handler = g_log_set_handler ("tagpose", G_LOG_LEVEL_MESSAGE, catch_message, NULL);
+  rows = tp_pose_csv_load (f->path, &error);
+  g_log_remove_handler ("tagpose", handler);
+  g_assert_no_error (error);
+  assert_int_equal (rows->len, 1);
+  assert_int_equal (n_messages, 1);
+  assert_true (g_str_has_prefix (last_message, prefix));
+  g_array_unref (rows);
+  g_clear_pointer (&last_message, g_free);
+
+  /* a torn header is no table */
+  write_bytes (f->path, HEADER, 20);
+  expect_parse_error (f->path, NULL, "1", "header");
+
+  g_free (prefix);
+  g_string_free (whole, TRUE);
+}
+
+/* A NUL byte anywhere is an error naming its line and column; the old reader stopped at it
+ * and dropped the rows after it without a word. */
+static void
+test_load_nul_byte (void **state)
+{
+  Fixture *f = *state;
+  const char good[] = "1,2,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n";
+  static const struct {
+    const char *before, *after, *line, *column;
+  } cases[] = {
+    { "", HEADER "\n", "1", "column 1" },
+    { "fra", "me,pts_ns\n", "1", "column 4" },
+    { HEADER "\n", "1,2,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n", "2", "column 1" },
+    { HEADER "\n2,2,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n1,2", ",3,0,1,2,3,0,0,0,1,0,0,0,0.5\n", "3",
+      "column 4" },
+    { HEADER "\n2,2,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n", "", "3", "column 1" },   /* the last byte */
+  };
+
+  for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
+    GString *text = g_string_new (cases[i].before);
+    char *what = g_strdup_printf ("NUL byte at %s", cases[i].column);
+
+    g_string_append_c (text, '\0');
+    g_string_append (text, cases[i].after);
+    g_string_append (text, good);
+    write_bytes (f->path, text->str, text->len);
+    expect_parse_error (f->path, NULL, cases[i].line, what);
+    g_free (what);
+    g_string_free (text, TRUE);
+  }
+}
+
+/* Values no set-up has are refused, naming the column; the bounds themselves load. */
+static void
+test_load_implausible_values (void **state)
+{
+  Fixture *f = *state;
+  GError *error = NULL;
+  GArray *rows;
+
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,2000000,2,3,0,0,0,1,0,0,0,0.5\n", "2",
+      "x: 2000000 is outside [-1e+06, 1e+06]");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,-1e7,0,0,0,1,0,0,0,0.5\n", "2", "z: -1e7");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,400,0,0,,,,,0.5\n", "2", "rx: 400");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,0,0,-361,,,,,0.5\n", "2", "rz: -361");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,0,0,0,1,0,0,0,-0.5\n", "2", "rms_px: -0.5");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,0,0,0,1,0,0,0,1e7\n", "2", "rms_px: 1e7");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1,2,3,0,0,0,1,0,0,0,inf\n", "2",
+      "rms_px: 'inf' is not a finite number");
+  expect_parse_error (f->path, HEADER "\n1,2,3,0,1e999,2,3,0,0,0,1,0,0,0,0.5\n", "2",
+      "x: '1e999' is not a finite number");
+  expect_parse_error (f->path, HEADER "\n1,2,2000000,0,1,2,3,0,0,0,1,0,0,0,0.5\n", "2",
+      "tags_used: '2000000' is not an integer in [0, 1000000]");
+  expect_parse_error (f->path, HEADER "\n1,2,3,-1,1,2,3,0,0,0,1,0,0,0,0.5\n", "2",
+      "tags_rejected");
+  expect_parse_error (f->path, HEADER "\n1,-5,3,0,1,2,3,0,0,0,1,0,0,0,0.5\n", "2", "pts_ns");
+
+  write_file (f->path, HEADER "\n1,2,1000000,0,-1e6,1e6,0,-360,360,0,,,,,0\n");
+  rows = tp_pose_csv_load (f->path, &error);
+  g_assert_no_error (error);
+  assert_int_equal (rows->len, 1);
+  assert_double_near (g_array_index (rows, TpPoseRow, 0).pose.t[0], -1e6, 0);
+  g_array_unref (rows);
+}
+
+/* TP_POSE_CSV_LOAD_UNIQUE_FRAMES refuses a frame seen twice, naming both lines and the frame;
+ * without it both rows load. */
+static void
+test_load_unique_frames (void **state)
+{
+  Fixture *f = *state;
+  const char *text = HEADER "\n"
+      "5,,0,0,,,,,,,,,,,\n"
+      "6,,0,0,,,,,,,,,,,\n"
+      "\n"
+      "5,,1,0,,,,,,,,,,,\n";
+  GError *error = NULL;
+  char *want = g_strdup_printf ("%s:5: frame 5 again (first on line 2)", f->path);
+  GArray *rows;
+
+  write_file (f->path, text);
+  rows = tp_pose_csv_load_full (f->path, TP_POSE_CSV_LOAD_UNIQUE_FRAMES, NULL, &error);
+  assert_null (rows);
+  assert_true (g_error_matches (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE));
+  if (!g_str_has_prefix (error->message, want))
+    fail_msg ("'%s' is not '%s...'", error->message, want);
+  g_clear_error (&error);
+  rows = tp_pose_csv_load (f->path, &error);
+  g_assert_no_error (error);
+  assert_int_equal (rows->len, 3);
+  g_array_unref (rows);
+  g_free (want);
 }
 
 static void
@@ -294,6 +492,10 @@ main (void)
     cmocka_unit_test_setup_teardown (test_load_prefers_quaternion, setup, teardown),
     cmocka_unit_test_setup_teardown (test_load_malformed, setup, teardown),
     cmocka_unit_test_setup_teardown (test_load_missing_file, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_load_torn_last_line, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_load_nul_byte, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_load_implausible_values, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_load_unique_frames, setup, teardown),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

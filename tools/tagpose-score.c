@@ -3,9 +3,11 @@
  *
  *   tagpose-score [OPTIONS] MEASURED.csv TRUTH.csv
  *
- * Rows are matched by frame. Prints per-frame errors (x, y, z in µm for a mm LUT; rx, ry, rz in
- * degrees, as differences of the Euler angles R = Rz·Ry·Rx) and a summary. With limits given, exits 1
- * when any frame exceeds one or has no pose; exits 2 on bad input.
+ * Rows are matched by frame through a hash table (linear in the rows; a frame twice in either
+ * file is bad input). Prints per-frame errors (x, y, z in µm for a mm LUT; rx, ry, rz in
+ * degrees, as differences of the Euler angles R = Rz·Ry·Rx) and a summary. A torn last line (a
+ * posesink killed mid-row) is dropped with a warning. With limits given, exits 1 when any frame
+ * exceeds one or has no pose; exits 2 on bad input.
  */
 #include <math.h>
 #include <stdio.h>
@@ -40,15 +42,32 @@ wrap_deg (double d)
   return d;
 }
 
-static const TpPoseRow *
-find_frame (GArray *rows, guint64 frame)
+/* Loads the pose table @path (frames unique); a dropped torn last line is reported on
+ * stderr. NULL with @error set on bad input. */
+static GArray *
+load_table (const char *path, GError **error)
 {
+  char *warning = NULL;
+  GArray *rows = tp_pose_csv_load_full (path, TP_POSE_CSV_LOAD_UNIQUE_FRAMES, &warning, error);
+
+  if (warning != NULL)
+    g_printerr ("tagpose-score: warning: %s\n", warning);
+  g_free (warning);
+  return rows;
+}
+
+/* frame -> its row in @rows (borrowed: the keys and values point into @rows, which must not
+ * change while the table is used). */
+static GHashTable *
+index_by_frame (GArray *rows)
+{
+  GHashTable *index = g_hash_table_new (g_int64_hash, g_int64_equal);
+
   for (guint i = 0; i < rows->len; i++) {
-    const TpPoseRow *r = &g_array_index (rows, TpPoseRow, i);
-    if (r->frame == frame)
-      return r;
+    TpPoseRow *r = &g_array_index (rows, TpPoseRow, i);
+    g_hash_table_insert (index, &r->frame, r);
   }
-  return NULL;
+  return index;
 }
 
 int
@@ -62,16 +81,22 @@ main (int argc, char **argv)
   if (!g_option_context_parse (ctx, &argc, &argv, &error) || argc != 3) {
     g_printerr ("tagpose-score: %s\n", error ? error->message : "need MEASURED.csv and TRUTH.csv");
     g_printerr ("Try 'tagpose-score --help'.\n");
+    g_option_context_free (ctx);
+    g_clear_error (&error);
     return 2;
   }
   g_option_context_free (ctx);
 
-  GArray *meas = tp_pose_csv_load (argv[1], &error);
-  GArray *truth = meas ? tp_pose_csv_load (argv[2], &error) : NULL;
+  GArray *meas = load_table (argv[1], &error);
+  GArray *truth = meas ? load_table (argv[2], &error) : NULL;
   if (truth == NULL) {
     g_printerr ("tagpose-score: %s\n", error->message);
+    g_error_free (error);
+    if (meas != NULL)
+      g_array_unref (meas);
     return 2;
   }
+  GHashTable *meas_by_frame = index_by_frame (meas);
 
   const double um = unit_in_mm * 1000.0;  /* pose unit -> µm */
   double max_err[6] = { 0 }, sum_sq[6] = { 0 };
@@ -83,7 +108,7 @@ main (int argc, char **argv)
         "dx_um", "dy_um", "dz_um", "drx_deg", "dry_deg", "drz_deg");
   for (guint i = 0; i < truth->len; i++) {
     const TpPoseRow *t = &g_array_index (truth, TpPoseRow, i);
-    const TpPoseRow *m = find_frame (meas, t->frame);
+    const TpPoseRow *m = g_hash_table_lookup (meas_by_frame, &t->frame);
     if (m == NULL || !m->valid) {
       n_missing++;
       if (!quiet)
@@ -124,6 +149,7 @@ main (int argc, char **argv)
   gboolean limited = FALSE;
   for (int k = 0; k < 6; k++)
     limited |= isfinite (limits[k]);
+  g_hash_table_destroy (meas_by_frame);
   g_array_unref (meas);
   g_array_unref (truth);
   if (limited && (over || n_missing > 0))

@@ -243,6 +243,7 @@ main (int argc, char **argv)
   TpStepsSeries *series = NULL;
   TpStepsResult *r = NULL;
   GArray *rows = NULL, *plateaus = NULL;
+  char *warning = NULL;
   double step = 0.0, scale;
   const char *unit;
   int decimals, status = 2;
@@ -266,7 +267,11 @@ main (int argc, char **argv)
   unit = tp_steps_axis_is_rotation (axis) ? "deg" : "um";
   decimals = tp_steps_axis_is_rotation (axis) ? 6 : 4;   /* 1e-4 µm, 1e-6 degrees */
 
-  rows = tp_pose_csv_load (argv[1], &error);
+  /* A torn last line (posesink killed mid-row) is dropped with a warning, the rest scored. */
+  rows = tp_pose_csv_load_full (argv[1], TP_POSE_CSV_LOAD_DEFAULT, &warning, &error);
+  if (warning != NULL)
+    g_printerr ("tagpose-steps: warning: %s\n", warning);
+  g_free (warning);
   if (rows == NULL)
     goto out;
   series = tp_steps_series_new (rows, axis, opt_window);

@@ -1,5 +1,7 @@
 /* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-posecsv.c — the pose table: CSV and JSON-lines rows, CSV loader. */
+#define G_LOG_DOMAIN "tagpose"
+
 #include <tagpose/tp-posecsv.h>
 #include <tagpose/tp-error.h>
 
@@ -150,8 +152,10 @@ parse_count (const ParsePos *pos, int col, const char *s, gint64 max, gint64 *ou
   return TRUE;
 }
 
+/* A finite number of column @col in [@min, @max]. */
 static gboolean
-parse_double (const ParsePos *pos, int col, const char *s, double *out, GError **error)
+parse_double (const ParsePos *pos, int col, const char *s, double min, double max,
+    double *out, GError **error)
 {
   char *end = NULL;
 
@@ -159,7 +163,25 @@ parse_double (const ParsePos *pos, int col, const char *s, double *out, GError *
   *out = g_ascii_strtod (s, &end);
   if (end == s || *end != '\0' || errno == ERANGE || !isfinite (*out))
     return parse_fail (pos, error, "%s: '%s' is not a finite number", column_names[col], s);
+  if (*out < min || *out > max)
+    return parse_fail (pos, error, "%s: %s is outside [%g, %g], no real set-up gives it",
+        column_names[col], s, min, max);
   return TRUE;
+}
+
+/* The range of column @col (COL_X to COL_QZ, COL_RMS). */
+static void
+column_range (int col, double *min, double *max)
+{
+  if (col <= COL_Z)
+    *max = TP_POSE_CSV_MAX_LENGTH;
+  else if (col <= COL_RZ)
+    *max = TP_POSE_CSV_MAX_ANGLE_DEG;
+  else if (col <= COL_QZ)
+    *max = 1.0 + 1e-6;   /* the norm is checked too */
+  else
+    *max = TP_POSE_CSV_MAX_RMS_PX;
+  *min = col == COL_RMS ? 0.0 : -*max;
 }
 
 /* Counts the non-empty fields in [first, first + n). */
@@ -192,9 +214,12 @@ parse_pose (const ParsePos *pos, char **f, TpPoseRow *row, GError **error)
     return parse_fail (pos, error, "qw, qx, qy, qz must be all empty or all present");
   if (n_euler + n_quat == 0)
     return parse_fail (pos, error, "a pose needs rx, ry, rz or qw, qx, qy, qz");
-  for (int c = COL_X; c <= COL_QZ; c++)
-    if (f[c][0] != '\0' && !parse_double (pos, c, f[c], &v[c - COL_X], error))
+  for (int c = COL_X; c <= COL_QZ; c++) {
+    double min, max;
+    column_range (c, &min, &max);
+    if (f[c][0] != '\0' && !parse_double (pos, c, f[c], min, max, &v[c - COL_X], error))
       return FALSE;
+  }
 
   if (n_quat == 4) {
     const double *q = &v[COL_QW - COL_X];
@@ -212,78 +237,184 @@ parse_pose (const ParsePos *pos, char **f, TpPoseRow *row, GError **error)
   return TRUE;
 }
 
+/* Parses one data line (NUL-terminated, modified in place: split at the commas). */
 static gboolean
-parse_row (const ParsePos *pos, const char *line, TpPoseRow *row, GError **error)
+parse_row (const ParsePos *pos, char *line, TpPoseRow *row, GError **error)
 {
-  char **f = g_strsplit (line, ",", -1);
-  guint n = g_strv_length (f);
+  char *f[N_COLUMNS];
+  guint n = 1;
   guint64 frame;
   gint64 pts = -1, used, rejected;
-  gboolean ok = FALSE;
+  double rms_min, rms_max;
 
-  if (n != N_COLUMNS) {
-    parse_fail (pos, error, "expected %d comma-separated fields, found %u", N_COLUMNS, n);
-    goto out;
+  for (const char *c = line; *c != '\0'; c++)
+    n += *c == ',';
+  if (n != N_COLUMNS)
+    return parse_fail (pos, error, "expected %d comma-separated fields, found %u", N_COLUMNS, n);
+  for (guint i = 0; i < N_COLUMNS; i++) {
+    char *comma = strchr (line, ',');
+    if (comma != NULL)
+      *comma = '\0';
+    f[i] = g_strstrip (line);   /* in place: g_strchug moves the text, not the start */
+    if (comma != NULL)
+      line = comma + 1;
   }
-  for (guint i = 0; i < n; i++)
-    g_strstrip (f[i]);
 
   if (!parse_frame (pos, f[COL_FRAME], &frame, error)
       || (f[COL_PTS][0] != '\0' && !parse_count (pos, COL_PTS, f[COL_PTS], G_MAXINT64, &pts, error))
-      || !parse_count (pos, COL_USED, f[COL_USED], G_MAXINT, &used, error)
-      || !parse_count (pos, COL_REJECTED, f[COL_REJECTED], G_MAXINT, &rejected, error))
-    goto out;
+      || !parse_count (pos, COL_USED, f[COL_USED], TP_POSE_CSV_MAX_TAGS, &used, error)
+      || !parse_count (pos, COL_REJECTED, f[COL_REJECTED], TP_POSE_CSV_MAX_TAGS, &rejected,
+          error))
+    return FALSE;
   if (!parse_pose (pos, f, row, error))
-    goto out;
+    return FALSE;
   row->rms_px = NAN;
-  if (f[COL_RMS][0] != '\0' && !parse_double (pos, COL_RMS, f[COL_RMS], &row->rms_px, error))
-    goto out;
+  column_range (COL_RMS, &rms_min, &rms_max);
+  if (f[COL_RMS][0] != '\0'
+      && !parse_double (pos, COL_RMS, f[COL_RMS], rms_min, rms_max, &row->rms_px, error))
+    return FALSE;
 
   row->frame = frame;
   row->pts_ns = pts;
   row->tags_used = (int) used;
   row->tags_rejected = (int) rejected;
-  ok = TRUE;
+  return TRUE;
+}
+
+/* Fails with "FILE:LINE: ..." at the first NUL byte of @contents (@len bytes), if any: a file
+ * with one is damaged (e.g. zeros left by a crash of the file system) or not text. */
+static gboolean
+check_no_nul (const char *path, const char *contents, gsize len, GError **error)
+{
+  const char *nul = memchr (contents, '\0', len);
+  ParsePos pos = { path, 1 };
+  const char *line_start = contents;
+
+  if (nul == NULL)
+    return TRUE;
+  for (const char *c = contents; c < nul; c++)
+    if (*c == '\n') {
+      pos.line++;
+      line_start = c + 1;
+    }
+  return parse_fail (&pos, error, "NUL byte at column %" G_GSIZE_FORMAT
+      " (a damaged file, or not a pose table)", (gsize) (nul - line_start) + 1);
+}
+
+/* Under TP_POSE_CSV_LOAD_UNIQUE_FRAMES: frame -> line of its row. The keys point into
+ * @frames, sized for every line so that they never move. */
+typedef struct {
+  GHashTable *lines;
+  guint64 *frames;
+  guint n;
+} FrameIndex;
+
+/* Records @frame at @pos; fails naming both lines if it was seen before. */
+static gboolean
+frame_index_add (FrameIndex *index, const ParsePos *pos, guint64 frame, GError **error)
+{
+  gpointer first_line;
+
+  if (g_hash_table_lookup_extended (index->lines, &frame, NULL, &first_line))
+    return parse_fail (pos, error, "frame %" G_GUINT64_FORMAT " again (first on line %u): "
+        "frames must be unique", frame, GPOINTER_TO_UINT (first_line));
+  index->frames[index->n] = frame;
+  g_hash_table_insert (index->lines, &index->frames[index->n], GUINT_TO_POINTER (pos->line));
+  index->n++;
+  return TRUE;
+}
+
+GArray *
+tp_pose_csv_load_full (const char *path, TpPoseCsvLoadFlags flags, char **warning,
+    GError **error)
+{
+  char *contents = NULL, *p, *end;
+  gsize len = 0;
+  GError *io_error = NULL, *row_error = NULL;
+  GArray *rows = NULL;
+  ParsePos pos = { path, 1 };
+  FrameIndex index = { NULL, NULL, 0 };
+  guint n_lines = 1;
+
+  if (warning != NULL)
+    *warning = NULL;
+  if (!g_file_get_contents (path, &contents, &len, &io_error)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s: %s", path, io_error->message);
+    g_error_free (io_error);
+    return NULL;
+  }
+  if (!check_no_nul (path, contents, len, error))
+    goto out;
+  for (gsize i = 0; i < len; i++)
+    n_lines += contents[i] == '\n';
+  if (flags & TP_POSE_CSV_LOAD_UNIQUE_FRAMES) {
+    index.lines = g_hash_table_new (g_int64_hash, g_int64_equal);
+    index.frames = g_new (guint64, n_lines);
+  }
+
+  /* Line by line in place: each '\n' becomes the end of its line. */
+  p = contents;
+  end = contents + len;
+  rows = g_array_sized_new (FALSE, TRUE, sizeof (TpPoseRow), n_lines);
+  for (pos.line = 1; p < end || pos.line == 1; pos.line++) {
+    char *newline = p < end ? memchr (p, '\n', (gsize) (end - p)) : NULL;
+    gboolean terminated = newline != NULL;
+    char *line = p;
+    TpPoseRow row = { 0 };
+
+    if (terminated) {
+      *newline = '\0';
+      p = newline + 1;
+    } else {
+      p = end;   /* contents is NUL-terminated at end */
+    }
+    /* g_strchomp drops the '\r' of CRLF files and trailing blanks. */
+    g_strchomp (line);
+    if (pos.line == 1) {
+      if (strcmp (line, tp_pose_csv_header ()) != 0) {
+        parse_fail (&pos, error, len == 0 ? "empty file, not even the header '%s'"
+            : "the header is not '%s'", tp_pose_csv_header ());
+        goto fail;
+      }
+      continue;
+    }
+    if (*line == '\0')
+      continue;   /* blank lines, e.g. the end of the file */
+    if (!parse_row (&pos, line, &row, &row_error)) {
+      if (!terminated) {
+        /* The last line, cut short: the rows before it are whole. */
+        char *what = g_strdup_printf ("%s (the last line, with no newline: a row cut short, "
+            "e.g. by a crash or a full disk; dropped)", row_error->message);
+        g_clear_error (&row_error);
+        if (warning != NULL)
+          *warning = what;
+        else {
+          g_message ("%s", what);
+          g_free (what);
+        }
+        break;
+      }
+      g_propagate_error (error, row_error);
+      goto fail;
+    }
+    if (index.lines != NULL && !frame_index_add (&index, &pos, row.frame, error))
+      goto fail;
+    g_array_append_val (rows, row);
+  }
+  goto out;
+
+fail:
+  g_clear_pointer (&rows, g_array_unref);
 out:
-  g_strfreev (f);
-  return ok;
+  if (index.lines != NULL)
+    g_hash_table_destroy (index.lines);
+  g_free (index.frames);
+  g_free (contents);
+  return rows;
 }
 
 GArray *
 tp_pose_csv_load (const char *path, GError **error)
 {
-  char *contents = NULL, **lines;
-  GError *io_error = NULL;
-  GArray *rows = NULL;
-  ParsePos pos = { path, 1 };
-
-  if (!g_file_get_contents (path, &contents, NULL, &io_error)) {
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s: %s", path, io_error->message);
-    g_error_free (io_error);
-    return NULL;
-  }
-  lines = g_strsplit (contents, "\n", -1);
-  g_free (contents);
-
-  /* g_strchomp drops the '\r' of CRLF files and trailing blanks. */
-  if (lines[0] == NULL || strcmp (g_strchomp (lines[0]), tp_pose_csv_header ()) != 0) {
-    parse_fail (&pos, error, "the header is not '%s'", tp_pose_csv_header ());
-    goto out;
-  }
-  rows = g_array_new (FALSE, TRUE, sizeof (TpPoseRow));
-  for (guint i = 1; lines[i] != NULL; i++) {
-    TpPoseRow row = { 0 };
-    pos.line = i + 1;
-    if (*g_strchomp (lines[i]) == '\0')
-      continue;   /* blank lines, e.g. the end of the file */
-    if (!parse_row (&pos, lines[i], &row, error)) {
-      g_array_unref (rows);
-      rows = NULL;
-      goto out;
-    }
-    g_array_append_val (rows, row);
-  }
-out:
-  g_strfreev (lines);
-  return rows;
+  return tp_pose_csv_load_full (path, TP_POSE_CSV_LOAD_DEFAULT, NULL, error);
 }

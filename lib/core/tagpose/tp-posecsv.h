@@ -38,11 +38,37 @@ TP_API void tp_pose_row_to_csv (const TpPoseRow *row, GString *out);
  * empty fields. */
 TP_API void tp_pose_row_to_json (const TpPoseRow *row, GString *out);
 
+/* Bounds beyond which a value is refused as no real set-up's (a corrupt or foreign file):
+ * |x|, |y|, |z| in LUT units (1 km in mm), |rx|, |ry|, |rz| in degrees, tags_used and
+ * tags_rejected, rms_px in px (above any image size). */
+#define TP_POSE_CSV_MAX_LENGTH 1e6
+#define TP_POSE_CSV_MAX_ANGLE_DEG 360.0
+#define TP_POSE_CSV_MAX_TAGS 1000000
+#define TP_POSE_CSV_MAX_RMS_PX 1e6
+
+/* What tp_pose_csv_load_full() checks beyond the format. */
+typedef enum {
+  TP_POSE_CSV_LOAD_DEFAULT = 0,
+  TP_POSE_CSV_LOAD_UNIQUE_FRAMES = 1 << 0,   /* a frame number twice is an error naming both lines */
+} TpPoseCsvLoadFlags;
+
 /* Reads a posesink CSV file. Returns a GArray of TpPoseRow (free with g_array_unref), or NULL
  * with an error "FILE:LINE: ..." (TAGPOSE_ERROR_PARSE; TAGPOSE_ERROR_IO if unreadable). The pose is
  * rebuilt from the quaternion when present (its norm must be 1 ± 1e-6), else from the Euler
  * angles; rows without a pose get valid = FALSE and the identity. CRLF, blanks around fields
- * and blank lines are tolerated. */
+ * and blank lines are tolerated. Refused: NUL bytes anywhere, non-finite numbers, values beyond
+ * the TP_POSE_CSV_MAX_* bounds, rms_px < 0.
+ * A torn last line — no newline at the end of the file and not a valid row, what a writer
+ * killed mid-row or stopped by a full disk leaves — is dropped, and *@warning set to a newly
+ * allocated "FILE:LINE: ..." message saying so (g_free it; NULL when nothing was dropped); with
+ * @warning NULL the message goes to g_message() (log domain "tagpose"). (A row cut inside
+ * rms_px, its last field, still parses and is kept.) A line that does not parse anywhere else
+ * is an error. */
+TP_API GArray *tp_pose_csv_load_full (const char *path, TpPoseCsvLoadFlags flags,
+    char **warning, GError **error);
+
+/* tp_pose_csv_load_full() with no flags and no @warning: a dropped torn last line is reported
+ * with g_message(). */
 TP_API GArray *tp_pose_csv_load (const char *path, GError **error);
 
 G_END_DECLS
