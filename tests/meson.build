@@ -20,6 +20,7 @@ unit_tests = {
   'test-camera' : [false, [], 'unit'],
   'test-detect' : [false, [tagpose_sim_dep], 'unit'],
   'test-refine' : [false, [tagpose_sim_dep], 'unit'],
+  'test-imaging' : [false, [tagpose_sim_dep], 'unit'],   # issue 8: exposure, gamma, vignetting...
   'test-pnp' : [false, [tagpose_sim_dep, tagpose_internal_test_dep], 'unit'],   # the OpenCV bridge
   'test-fusion' : [false, [], 'unit'],
   'test-render' : [false, [tagpose_sim_dep], 'tools'],   # and tagpose-render

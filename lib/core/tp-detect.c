@@ -42,6 +42,7 @@ tp_detector_params_init (TpDetectorParams *p)
   p->min_margin = 0.0;
   p->border_px = 4.0;
   p->refine_corners = TRUE;
+  p->correct_bloom = TRUE;
   p->camera = NULL;
 }
 
@@ -276,6 +277,8 @@ convert_detection (const apriltag_detection_t *ad, TpDetection *out)
   out->hamming = ad->hamming;
   out->decision_margin = ad->decision_margin;
   out->refined = FALSE;
+  out->bloom_px = NAN;
+  out->bloom_sigma_px = NAN;
   out->center[0] = ad->c[0] - 0.5;
   out->center[1] = ad->c[1] - 0.5;
   for (int i = 0; i < 4; i++) {
@@ -298,14 +301,23 @@ refine_detection (const TpDetector *det, const guint8 *data, int width, int heig
     TpDetection *d)
 {
   TpRefineParams rp;
+  TpRefineStats stats;
   double corners[4][2];
+  guint8 modules[TP_REFINE_MAX_MODULES];
+  int w;
 
   tp_refine_params_init (&rp);
   rp.width_at_border = det->family->width_at_border;
   rp.camera = det->params.camera;
+  /* With the tag's modules the edge fit measures and removes the bloom (tp-refine.h). */
+  if (det->params.correct_bloom
+      && tp_family_modules (det->family, d->id, modules, sizeof modules, &w))
+    rp.modules = modules;
   memcpy (corners, d->corners, sizeof corners);
-  if (!tp_refine_quad (data, width, height, stride, corners, &rp, NULL, NULL))
+  if (!tp_refine_quad (data, width, height, stride, corners, &rp, &stats, NULL))
     return;
+  d->bloom_px = stats.bloom_px;
+  d->bloom_sigma_px = stats.bloom_sigma_px;
   double H[9], centre[2];
   if (!tp_quad_homography (corners, H) || !tp_quad_center (corners, centre))
     return;
@@ -313,6 +325,63 @@ refine_detection (const TpDetector *det, const guint8 *data, int width, int heig
   memcpy (d->H, H, sizeof H);
   memcpy (d->center, centre, sizeof centre);
   d->refined = TRUE;
+}
+
+/* The frame's bloom. One camera, one exposure and one focus give nearly one δ for every tag,
+ * but a tag measures its own from a few short inner edges: its estimate scatters. Each tag's
+ * δ is shrunk towards the frame's weighted mean by how much of its deviation the estimated
+ * spread between tags (beyond their noise) explains — all the way for a uniform frame, not at
+ * all where the light or the focus really changes δ across it (empirical Bayes). Tags that
+ * measured none get the frame's mean. The corners move by the change. */
+static void
+pool_bloom (const TpDetector *det, GArray *dets)
+{
+  double sum_w = 0.0, sum_wd = 0.0, mean, sum_sq = 0.0, sum_var = 0.0, spread;
+  int n = 0;
+
+  for (guint i = 0; i < dets->len; i++) {
+    const TpDetection *d = &g_array_index (dets, TpDetection, i);
+    if (!isfinite (d->bloom_px) || !(d->bloom_sigma_px > 0.0))
+      continue;
+    sum_w += 1.0 / (d->bloom_sigma_px * d->bloom_sigma_px);
+    sum_wd += d->bloom_px / (d->bloom_sigma_px * d->bloom_sigma_px);
+    n++;
+  }
+  if (n == 0)
+    return;
+  mean = sum_wd / sum_w;
+  for (guint i = 0; i < dets->len; i++) {
+    const TpDetection *d = &g_array_index (dets, TpDetection, i);
+    if (!isfinite (d->bloom_px) || !(d->bloom_sigma_px > 0.0))
+      continue;
+    sum_sq += (d->bloom_px - mean) * (d->bloom_px - mean);
+    sum_var += d->bloom_sigma_px * d->bloom_sigma_px;
+  }
+  /* Method of moments: the scatter beyond the noise. */
+  spread = n > 1 ? MAX (0.0, sum_sq / (n - 1) - sum_var / n) : INFINITY;
+
+  for (guint i = 0; i < dets->len; i++) {
+    TpDetection *d = &g_array_index (dets, TpDetection, i);
+    double own = isfinite (d->bloom_px) ? d->bloom_px : 0.0, pooled, H[9], centre[2];
+    double corners[4][2];
+
+    if (!d->refined)
+      continue;
+    if (isfinite (d->bloom_px) && d->bloom_sigma_px > 0.0)
+      pooled = isinf (spread) ? d->bloom_px
+          : mean + (d->bloom_px - mean) * spread / (spread + d->bloom_sigma_px * d->bloom_sigma_px);
+    else
+      pooled = mean;
+    memcpy (corners, d->corners, sizeof corners);
+    if (!tp_refine_move_edges (corners, det->params.camera, pooled - own)
+        || !tp_quad_homography ((const double (*)[2]) corners, H)
+        || !tp_quad_center ((const double (*)[2]) corners, centre))
+      continue;
+    memcpy (d->corners, corners, sizeof corners);
+    memcpy (d->H, H, sizeof H);
+    memcpy (d->center, centre, sizeof centre);
+    d->bloom_px = pooled;
+  }
 }
 
 /* apriltag_detector_detect() is not reentrant for one detector (shared worker pool, timing
@@ -424,6 +493,8 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
     g_array_append_val (out, d);
   }
   apriltag_detections_destroy (found);
+  if (det->params.refine_corners && det->params.correct_bloom)
+    pool_bloom (det, out);
 
   if (n_border_dropped)
     *n_border_dropped = n_dropped;

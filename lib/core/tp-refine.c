@@ -37,6 +37,7 @@
 #include <string.h>
 
 #include <tagpose/tp-error.h>
+#include "tp-family.h"
 #include "tp-maths.h"
 
 #define DEFAULT_WIDTH_AT_BORDER 8.0   /* tag36h11 */
@@ -52,6 +53,8 @@
 #define LEVEL_SPREAD_MODULES 0.3      /* over this much of them, */
 #define MAX_LEVEL_PAIRS 8             /* in at most this many points per sample and side */
 #define CONVERGED_PX 1e-4
+#define INNER_MAX_PASSES 4            /* inner border edges: re-centring passes, */
+#define INNER_CONVERGED_PX 1e-3       /* until the window moves less than this */
 #define MIN_RISE_FRACTION 0.25        /* a window that holds less of the step is too short */
 #define MIN_SAMPLES 4                 /* per edge, before and after rejection */
 #define REJECT_SIGMAS 3.0
@@ -91,6 +94,13 @@ typedef struct {
   int n_used, n_rejected;
   double residual_rms_px;
   double contrast;        /* |outer - inner| at mid-edge, DN */
+  double level_slope[2];  /* change of the inner and the outer level along the edge, DN per
+                             ideal px from its first end to its second */
+  double direction[2];    /* unit vector from the first end to the second, ideal px */
+  double centroid[2];     /* mean of the kept samples' points, ideal px (on the line) */
+  double length;          /* ideal px */
+  double middle[2];       /* the edge's middle, ideal px */
+  double level_mean[2];   /* the inner and the outer level at the edge's middle, DN */
 } EdgeFit;
 
 void
@@ -103,6 +113,58 @@ tp_refine_params_init (TpRefineParams *p)
   p->min_contrast = DEFAULT_MIN_CONTRAST;
   p->max_passes = DEFAULT_MAX_PASSES;
   p->camera = NULL;
+  p->modules = NULL;
+}
+
+gboolean
+tp_refine_modules_for (const char *family_name, int id, guint8 modules[TP_REFINE_MAX_MODULES],
+    int *width_at_border)
+{
+  const TpFamily *entry = tp_family_find (family_name);
+  apriltag_family_t *f;
+  gboolean ok;
+
+  if (entry == NULL)
+    return FALSE;
+  f = entry->create ();
+  ok = tp_family_modules (f, id, modules, TP_REFINE_MAX_MODULES, width_at_border);
+  entry->destroy (f);
+  return ok;
+}
+
+static gboolean quad_at_bloom (const Line lines[4], const double centre[2], double delta,
+    double quad[4][2], double H[9]);
+static void ideal_to_image (const TpCamera *cam, const double *ideal, int n, double *image);
+
+gboolean
+tp_refine_move_edges (double corners[4][2], const TpCamera *camera, double distance_px)
+{
+  double quad[4][2], H[9], centre[2];
+  Line lines[4];
+
+  if (camera != NULL && !tp_camera_has_distortion (camera))
+    camera = NULL;
+  if (camera != NULL)
+    tp_camera_undistort_points (camera, &corners[0][0], 4, &quad[0][0]);
+  else
+    memcpy (quad, corners, sizeof (quad));
+  if (!tp_quad_homography ((const double (*)[2]) quad, H))
+    return FALSE;
+  tp_maths_homography_apply (H, 0.0, 0.0, centre);
+  for (int e = 0; e < 4; e++) {
+    const double *a = quad[e], *b = quad[(e + 1) % 4];
+    double len = hypot (b[0] - a[0], b[1] - a[1]);
+    if (!(len > 0.0))
+      return FALSE;
+    lines[e].n[0] = (b[1] - a[1]) / len;
+    lines[e].n[1] = -(b[0] - a[0]) / len;
+    lines[e].c = lines[e].n[0] * a[0] + lines[e].n[1] * a[1];
+  }
+  if (!quad_at_bloom (lines, centre, distance_px, quad, H))
+    return FALSE;
+  ideal_to_image (camera, &quad[0][0], 4, &quad[0][0]);
+  memcpy (corners, quad, sizeof (quad));
+  return TRUE;
 }
 
 gboolean
@@ -275,22 +337,41 @@ axis_run (const Plane *im, const double c[2], const RunShape *rs, EdgeSample *e)
   return TRUE;
 }
 
-/* Locates edge @edge (corner edge -> edge + 1) of the ideal quad @quad with homography @H. */
+/* A straight black/white boundary of the tag to locate: an edge of the quad, or a stretch of
+ * the inner edge of the black border. */
+typedef struct {
+  const char *what;        /* "quad edge" or "inner border edge", for errors */
+  int index;               /* its side, 0..3 */
+  const double *T0, *T1;   /* end points in the tag square [-1, 1]² */
+  const double *a, *b;     /* the same in ideal px */
+  const double (*t)[2];    /* stretches to sample, as fractions 0..1 of a -> b */
+  int n_t;
+  double end;              /* least distance of a sample from a stretch's ends, fraction of
+                              a -> b */
+  const double *gradient;  /* NULL, or the tag's illumination: the inner and the outer side's
+                              level gradients, DN per ideal px (4 values: inner x, y, outer x, y) */
+} Segment;
+
+/* Locates the boundary @seg of the ideal quad with homography @H. */
 static gboolean
-measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
-    const double quad[4][2], int edge, EdgeFit *fit, GError **error)
+measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const Segment *seg,
+    EdgeFit *fit, GError **error)
 {
-  const double *T0 = tag_corner[edge], *T1 = tag_corner[(edge + 1) % 4];
-  /* The square is centred on the origin: the edge's midpoint is its outward normal. */
-  const double nt[2] = { 0.5 * (T0[0] + T1[0]), 0.5 * (T0[1] + T1[1]) };
+  const double *T0 = seg->T0, *T1 = seg->T1;
+  /* The square is centred on the origin: on a side, the outward normal is the sign of the
+   * coordinate that stays constant. */
+  const double nt[2] = {
+    T0[0] == T1[0] ? copysign (1.0, T0[0]) : 0.0, T0[1] == T1[1] ? copysign (1.0, T0[1]) : 0.0,
+  };
   const double module_tag = 2.0 / p->width_at_border;
-  const double end_modules = p->end_modules / p->width_at_border;
-  const double *a = quad[edge], *b = quad[(edge + 1) % 4];
+  const double end_modules = seg->end;
+  const int edge = seg->index;
+  const double *a = seg->a, *b = seg->b;
   double d[2] = { b[0] - a[0], b[1] - a[1] }, len = hypot (d[0], d[1]), n[2], centre[2];
   double module_px = INFINITY, across, L, end, in0, in1, out0, out1, rise = 0.0, limit;
-  double sum_sq = 0.0;
+  double sum_sq = 0.0, slopes = 0.0, k_mean = 0.0;
   RunShape rs;
-  int n_samples, n_keep = 0;
+  int n_samples = 0, n_keep = 0, i_sample = 0;
   EdgeSample *s;
   double *res;
   gboolean *keep, ok = TRUE;
@@ -315,8 +396,8 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
   }
   if (!(module_px >= MIN_MODULE_PX)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d: module of %.2f px, below the %.1f px refinement needs", edge, module_px,
-        MIN_MODULE_PX);
+        "%s %d: module of %.2f px, below the %.1f px refinement needs", seg->what, edge,
+        module_px, MIN_MODULE_PX);
     return FALSE;
   }
 
@@ -346,20 +427,39 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
     rs.n_pairs = (hi - lo) / rs.level_step + 1;
   }
   end = MAX (end_modules, (run_half_length (&rs) * fabs (n[1 - rs.axis]) + L) / len);
-  if (!(end < 0.45)) {
+  if (seg->n_t == 1 && !(end < 0.45 * (seg->t[0][1] - seg->t[0][0]))) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d: %.1f px is too short for the %.1f px window", edge, len, L);
+        "%s %d: %.1f px is too short for the %.1f px window", seg->what, edge, len, L);
     return FALSE;
   }
 
-  n_samples = MAX (MIN_SAMPLES, (int) ceil (len * (1.0 - 2.0 * end) / p->sample_step_px) + 1);
+  /* Evenly spaced samples over each stretch, kept @end from its ends; a single stretch (a quad
+   * edge) gets at least MIN_SAMPLES. */
+  for (int j = 0; j < seg->n_t; j++) {
+    double usable = seg->t[j][1] - seg->t[j][0] - 2.0 * end;
+    if (usable > 0.0)
+      n_samples += seg->n_t == 1 ? MAX (MIN_SAMPLES, (int) ceil (len * usable / p->sample_step_px) + 1)
+          : (int) ceil (len * usable / p->sample_step_px) + 1;
+  }
+  if (n_samples < MIN_SAMPLES) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "%s %d: too short for the %.1f px window", seg->what, edge, L);
+    return FALSE;
+  }
   s = g_new (EdgeSample, n_samples);
   keep = g_new (gboolean, n_samples);
   res = g_new (double, n_samples);
 
-  for (int i = 0; i < n_samples && ok; i++) {
-    EdgeSample *e = &s[i];
-    double t = end + (1.0 - 2.0 * end) * i / (n_samples - 1), c[3][2];
+  for (int j = 0; j < seg->n_t && ok; j++) {
+    double t0 = seg->t[j][0] + end, usable = seg->t[j][1] - seg->t[j][0] - 2.0 * end;
+    int n_stretch;
+    if (!(usable > 0.0))
+      continue;
+    n_stretch = seg->n_t == 1 ? MAX (MIN_SAMPLES, (int) ceil (len * usable / p->sample_step_px) + 1)
+        : (int) ceil (len * usable / p->sample_step_px) + 1;
+  for (int i = 0; i < n_stretch && ok; i++) {
+    EdgeSample *e = &s[i_sample++];
+    double t = t0 + usable * i / (n_stretch - 1), c[3][2];
 
     e->t = t;
     e->centre[0] = a[0] + t * d[0];
@@ -387,9 +487,10 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
     if (ok)
       rise += e->rise / n_samples;
   }
+  }
   if (!ok) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d is too close to the image border to refine", edge);
+        "%s %d is too close to the image border to refine", seg->what, edge);
     goto fail;
   }
 
@@ -399,24 +500,44 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
   fit_levels (s, n_samples, FALSE, rs.level_on_flat, &in0, &in1);
   fit_levels (s, n_samples, TRUE, rs.level_on_flat, &out0, &out1);
   fit->contrast = fabs (0.5 * (out0 + out1) - 0.5 * (in0 + in1));
+  fit->level_slope[0] = (in1 - in0) / len;
+  fit->level_slope[1] = (out1 - out0) / len;
+  fit->direction[0] = d[0] / len;
+  fit->direction[1] = d[1] / len;
+  fit->level_mean[0] = 0.5 * (in0 + in1);
+  fit->level_mean[1] = 0.5 * (out0 + out1);
+  fit->middle[0] = a[0] + 0.5 * d[0];
+  fit->middle[1] = a[1] + 0.5 * d[1];
+  fit->length = len;
   if (!(fabs (out0 - in0) >= p->min_contrast && fabs (out1 - in1) >= p->min_contrast
           && (out0 - in0) * (out1 - in1) > 0.0)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d: outer minus inner level runs from %+.1f to %+.1f DN, needs at least "
-        "%.1f DN of one sign", edge, out0 - in0, out1 - in1, p->min_contrast);
+        "%s %d: outer minus inner level runs from %+.1f to %+.1f DN, needs at least "
+        "%.1f DN of one sign", seg->what, edge, out0 - in0, out1 - in1, p->min_contrast);
     goto fail;
   }
   if (!(rise / (0.5 * (out0 + out1) - 0.5 * (in0 + in1)) >= MIN_RISE_FRACTION)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d: the %.1f px window holds too little of the edge (blur too wide)", edge,
-        L);
+        "%s %d: the %.1f px window holds too little of the edge (blur too wide)", seg->what,
+        edge, L);
     goto fail;
   }
 
+  /* Illumination that changes across the edge (vignetting, glare, a lamp to one side): the
+   * levels' slope away from the edge on either side, one per edge, moves the mid-level from
+   * where it is read (k_mean steps off the edge) to the edge, and adds the slopes' share to
+   * the window sum of a centred step: S = 2n·m + (slope_in + slope_out)·n²/2. */
+  if (seg->gradient != NULL) {
+    /* One run step goes rs.sign along the axis, outwards: the outer level changes by
+     * G_out·step, the inner one (read inwards) by -G_in·step. */
+    slopes = rs.sign * (seg->gradient[2 + rs.axis] - seg->gradient[rs.axis]);
+    k_mean = rs.level_lo + 0.5 * (rs.n_pairs - 1) * rs.level_step;
+  }
   for (int i = 0; i < n_samples; i++) {
     EdgeSample *e = &s[i];
-    double mid = 0.5 * (in0 + out0 + e->t * (in1 - in0 + out1 - out0));
-    double offset = (2.0 * rs.n_half * mid - e->sum) / rise;
+    double mid = 0.5 * (in0 + out0 + e->t * (in1 - in0 + out1 - out0)) - 0.5 * slopes * k_mean;
+    double offset = (2.0 * rs.n_half * mid + 0.5 * slopes * rs.n_half * rs.n_half - e->sum)
+        / rise;
     e->point[0] = e->centre[0] + offset * e->ideal_step[0];
     e->point[1] = e->centre[1] + offset * e->ideal_step[1];
     keep[i] = TRUE;
@@ -437,8 +558,8 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
   }
   if (n_keep < MAX (MIN_SAMPLES, n_samples / 2)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
-        "quad edge %d: only %d of %d edge samples are consistent with a line", edge, n_keep,
-        n_samples);
+        "%s %d: only %d of %d edge samples are consistent with a line", seg->what, edge,
+        n_keep, n_samples);
     goto fail;
   }
   fit_line (s, keep, n_samples, &fit->line);
@@ -446,6 +567,12 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9],
     if (keep[i]) {
       double r = fit->line.n[0] * s[i].point[0] + fit->line.n[1] * s[i].point[1] - fit->line.c;
       sum_sq += r * r;
+    }
+  fit->centroid[0] = fit->centroid[1] = 0.0;
+  for (int i = 0; i < n_samples; i++)
+    if (keep[i]) {
+      fit->centroid[0] += s[i].point[0] / n_keep;
+      fit->centroid[1] += s[i].point[1] / n_keep;
     }
   fit->halfwidth_px = L;
   fit->n_used = n_keep;
@@ -472,6 +599,272 @@ intersect (const Line *a, const Line *b, double out[2])
     return FALSE;
   out[0] = (a->c * b->n[1] - b->c * a->n[1]) / den;
   out[1] = (a->n[0] * b->c - b->n[0] * a->c) / den;
+  return TRUE;
+}
+
+/* The light over a tag, from its four edges: each edge's level fits give the inner (black
+ * border) and the outer (white ring) level's slope along the edge at its middle; least squares
+ * over the four directions give either level's gradient at the tag's centre. Read along edges
+ * hundreds of px long, it is far less noisy than the levels' slope across one edge would be.
+ * The light's curvature, which turns the gradient across opposite edges by different amounts,
+ * is taken from the model of vignetting: light = L0·(1 - v·r²) about the principal point @pp,
+ * whose gradient -2·L0·v·r points along r and whose second derivatives are -2·L0·v in every
+ * direction, so C = (G·r / |r|²)·I. A tag's own curvature along its edges would be closer to
+ * the data, but glare from its modules bends those levels in ways the light does not. Near
+ * the principal point the ratio is not defined and the curvature is left out. */
+typedef struct {
+  double centre[2];       /* ideal px */
+  double G[2][2];         /* [side][axis]: gradient at the centre, DN per ideal px */
+  double C[2];            /* [side]: second derivative in every direction, DN per ideal px² */
+} TagLight;
+
+/* Fills @light from @fits. FALSE when the edge directions do not span the plane. */
+static gboolean
+tag_light (const EdgeFit fits[4], const double pp[2], TagLight *light)
+{
+  double A[3] = { 0, 0, 0 }, b[2][2] = { { 0, 0 }, { 0, 0 } }, det, r[2], r2, size = 0.0;
+  double white = 0.0, black = 0.0;
+
+  light->centre[0] = light->centre[1] = 0.0;
+  for (int e = 0; e < 4; e++) {
+    const double *u = fits[e].direction;
+    light->centre[0] += fits[e].middle[0] / 4;
+    light->centre[1] += fits[e].middle[1] / 4;
+    size += fits[e].length / 4;
+    black += fits[e].level_mean[0] / 4;
+    white += fits[e].level_mean[1] / 4;
+    A[0] += u[0] * u[0];
+    A[1] += u[0] * u[1];
+    A[2] += u[1] * u[1];
+    for (int side = 0; side < 2; side++) {
+      b[side][0] += u[0] * fits[e].level_slope[side];
+      b[side][1] += u[1] * fits[e].level_slope[side];
+    }
+  }
+  det = A[0] * A[2] - A[1] * A[1];
+  if (!(det > 1e-6))
+    return FALSE;
+  for (int side = 0; side < 2; side++) {
+    light->G[side][0] = (A[2] * b[side][0] - A[1] * b[side][1]) / det;
+    light->G[side][1] = (A[0] * b[side][1] - A[1] * b[side][0]) / det;
+  }
+  r[0] = light->centre[0] - pp[0];
+  r[1] = light->centre[1] - pp[1];
+  r2 = r[0] * r[0] + r[1] * r[1];
+  light->C[0] = light->C[1] = 0.0;
+  if (r2 > size * size) {
+    /* From the white ring's gradient (the black border's is that in the ratio of the levels,
+     * and noisier). */
+    light->C[1] = (light->G[1][0] * r[0] + light->G[1][1] * r[1]) / r2;
+    light->C[0] = white != 0.0 ? light->C[1] * black / white : 0.0;
+  }
+  return TRUE;
+}
+
+/* The gradients at @point as Segment.gradient wants them (inner x, y, outer x, y); @swap for
+ * the inner border edge, whose inner side is the white data and outer side the black border. */
+static void
+light_at (const TagLight *light, const double point[2], gboolean swap, double gradient[4])
+{
+  double dx = point[0] - light->centre[0], dy = point[1] - light->centre[1];
+
+  for (int side = 0; side < 2; side++) {
+    int slot = swap ? 1 - side : side;
+    gradient[2 * slot] = light->G[side][0] + light->C[side] * dx;
+    gradient[2 * slot + 1] = light->G[side][1] + light->C[side] * dy;
+  }
+}
+
+/* ---- bloom: the outer and inner edges of the black border ---- */
+
+/* The quad whose edges are @lines moved @delta px outwards (away from @centre), and its
+ * homography. FALSE when adjacent edges are parallel. */
+static gboolean
+quad_at_bloom (const Line lines[4], const double centre[2], double delta, double quad[4][2],
+    double H[9])
+{
+  Line moved[4];
+
+  for (int e = 0; e < 4; e++) {
+    moved[e] = lines[e];
+    /* The centre is on the side where n·p - c has the sign s; outwards is -s·n. */
+    moved[e].c -= delta * (lines[e].n[0] * centre[0] + lines[e].n[1] * centre[1] > lines[e].c
+        ? 1.0 : -1.0);
+  }
+  for (int c = 0; c < 4; c++)
+    if (!intersect (&moved[(c + 3) % 4], &moved[c], quad[c]))
+      return FALSE;
+  return tp_quad_homography ((const double (*)[2]) quad, H);
+}
+
+/* One measured inner edge of the black border: the mean of its samples, and where it lies in
+ * the tag square. */
+typedef struct {
+  double point[2];      /* mean of the kept samples, ideal px */
+  double S0[2], S1[2];  /* the inner edge's ends in the tag square */
+  double weight;        /* samples used */
+} InnerEdge;
+
+/* How far each measured inner edge is, outwards, from where a border of one module under the
+ * outer edges moved @delta outwards puts the true one, minus @delta (the bloom moves it
+ * outwards by @delta): zero at the true @delta. One residual per edge, at the mean of its
+ * samples (a short stretch fixes its distance well, its direction poorly), px, in @r. */
+static gboolean
+bloom_residuals (const Line outer[4], const double centre[2], const InnerEdge *inner, int n,
+    double delta, double *r)
+{
+  double quad[4][2], H[9];
+
+  if (!quad_at_bloom (outer, centre, delta, quad, H))
+    return FALSE;
+  for (int k = 0; k < n; k++) {
+    double X0[2], X1[2], nrm[2], len, dist;
+    tp_maths_homography_apply (H, inner[k].S0[0], inner[k].S0[1], X0);
+    tp_maths_homography_apply (H, inner[k].S1[0], inner[k].S1[1], X1);
+    len = hypot (X1[0] - X0[0], X1[1] - X0[1]);
+    nrm[0] = (X1[1] - X0[1]) / len;
+    nrm[1] = -(X1[0] - X0[0]) / len;
+    /* Oriented away from the centre. */
+    if (nrm[0] * (centre[0] - X0[0]) + nrm[1] * (centre[1] - X0[1]) > 0.0) {
+      nrm[0] = -nrm[0];
+      nrm[1] = -nrm[1];
+    }
+    dist = nrm[0] * (inner[k].point[0] - X0[0]) + nrm[1] * (inner[k].point[1] - X0[1]);
+    r[k] = dist - delta;
+  }
+  return TRUE;
+}
+
+/* Measures the inner edge of the black border where white data modules meet it, and solves
+ * for the bloom δ. On success @quad holds the outer edges moved back by δ. FALSE (nothing
+ * changed) when no inner edge could be measured or the fit fails. */
+static gboolean
+remove_bloom (const Plane *im, const TpRefineParams *p, const EdgeFit outer_fits[4],
+    const TagLight *light, double quad[4][2], double *bloom_px, double *bloom_sigma_px,
+    int n_inner_used[4])
+{
+  double var_sum = 0.0, n_sum = 0.0;
+  const int w = (int) p->width_at_border, n_data = w - 2;
+  const double k = 1.0 - 2.0 / w;   /* the inner edge, in the tag square */
+  Line outer[4];
+  InnerEdge inner[4];
+  int n_inner = 0;
+  double H[9], centre[2], delta = 0.0, next[4][2];
+
+  if (!tp_quad_homography ((const double (*)[2]) quad, H))
+    return FALSE;
+  tp_maths_homography_apply (H, 0.0, 0.0, centre);
+  for (int e = 0; e < 4; e++)
+    outer[e] = outer_fits[e].line;
+
+  for (int e = 0; e < 4; e++) {
+    const double *c0 = tag_corner[e], *c1 = tag_corner[(e + 1) % 4];
+    const double S0[2] = { k * c0[0], k * c0[1] }, S1[2] = { k * c1[0], k * c1[1] };
+    const double nt[2] = { c0[0] == c1[0] ? c0[0] : 0.0, c0[1] == c1[1] ? c0[1] : 0.0 };
+    double a[2], b[2], d[2], t[16][2], tag_t[16][2];
+    int n_t = 0;
+    EdgeFit fit;
+
+    tp_maths_homography_apply (H, S0[0], S0[1], a);
+    tp_maths_homography_apply (H, S1[0], S1[1], b);
+    d[0] = b[0] - a[0];
+    d[1] = b[1] - a[1];
+    /* Runs of white modules next to the border, as fractions of a -> b in the image. */
+    for (int j = 0; j < n_data; j++) {
+      double f = (j + 0.5) / n_data, P[2];
+      int bx, by;
+      P[0] = S0[0] + f * (S1[0] - S0[0]) - nt[0] / w;   /* half a module inwards */
+      P[1] = S0[1] + f * (S1[1] - S0[1]) - nt[1] / w;
+      bx = (int) floor ((P[0] + 1.0) * 0.5 * w);
+      by = (int) floor ((P[1] + 1.0) * 0.5 * w);
+      if (!p->modules[by * w + bx])
+        continue;
+      for (int side = 0; side < 2; side++) {
+        double g = (double) (j + side) / n_data, T[2], X[2];
+        T[0] = S0[0] + g * (S1[0] - S0[0]);
+        T[1] = S0[1] + g * (S1[1] - S0[1]);
+        tp_maths_homography_apply (H, T[0], T[1], X);
+        g = ((X[0] - a[0]) * d[0] + (X[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1]);
+        if (side == 0 && n_t > 0 && tag_t[n_t - 1][1] == (double) j / n_data)
+          n_t--;   /* the run goes on */
+        else if (side == 0) {
+          t[n_t][0] = g;
+          tag_t[n_t][0] = (double) j / n_data;
+        } else {
+          t[n_t][1] = g;
+          tag_t[n_t++][1] = (double) (j + 1) / n_data;
+        }
+      }
+    }
+    n_inner_used[e] = 0;
+    if (n_t == 0)
+      continue;
+    {
+      /* The window starts where the outer edges put the inner one, off the measured edge by
+       * the bloom (twice it, counted from the outer edges); like the outer edges it is
+       * re-centred on its own measurement until it stays. */
+      double a1[2] = { a[0], a[1] }, b1[2] = { b[0], b[1] };
+      gboolean measured = FALSE;
+      for (int pass = 0; pass < INNER_MAX_PASSES; pass++) {
+        double gradient[4];
+        const double middle[2] = { 0.5 * (a1[0] + b1[0]), 0.5 * (a1[1] + b1[1]) };
+        const Segment seg = { "inner border edge", e, S0, S1, a1, b1, (const double (*)[2]) t,
+            n_t, p->end_modules / n_data, light != NULL ? gradient : NULL };
+        if (light != NULL)
+          light_at (light, middle, TRUE, gradient);
+        double moved = 0.0;
+        if (!measure_edge (im, p, H, &seg, &fit, NULL)) {
+          measured = FALSE;
+          break;
+        }
+        measured = TRUE;
+        for (int j = 0; j < 2; j++) {
+          double *X = j == 0 ? a1 : b1;
+          double off = fit.line.n[0] * X[0] + fit.line.n[1] * X[1] - fit.line.c;
+          X[0] -= off * fit.line.n[0];
+          X[1] -= off * fit.line.n[1];
+          moved = MAX (moved, fabs (off));
+        }
+        if (moved < INNER_CONVERGED_PX)
+          break;
+      }
+      if (!measured)
+        continue;
+    }
+    memcpy (inner[n_inner].point, fit.centroid, sizeof (fit.centroid));
+    memcpy (inner[n_inner].S0, S0, sizeof (S0));
+    memcpy (inner[n_inner].S1, S1, sizeof (S1));
+    inner[n_inner].weight = fit.n_used;
+    /* δ is about the samples' weighted mean: its variance is Σ n·rms² / (Σ n)². */
+    var_sum += fit.n_used * fit.residual_rms_px * fit.residual_rms_px;
+    n_sum += fit.n_used;
+    n_inner++;
+    n_inner_used[e] = fit.n_used;
+  }
+  if (n_inner == 0)
+    return FALSE;
+
+  /* δ by Gauss–Newton on the residuals, which are nearly linear in it. */
+  for (int iter = 0; iter < 3; iter++) {
+    const double h = 0.05;
+    double r0[4], r1[4], num = 0.0, den = 0.0;
+    if (!bloom_residuals (outer, centre, inner, n_inner, delta, r0)
+        || !bloom_residuals (outer, centre, inner, n_inner, delta + h, r1))
+      return FALSE;
+    for (int j = 0; j < n_inner; j++) {
+      double g = (r1[j] - r0[j]) / h, wgt = inner[j].weight;
+      num += wgt * r0[j] * g;
+      den += wgt * g * g;
+    }
+    if (!(den > 0.0))
+      return FALSE;
+    delta -= num / den;
+  }
+  if (!isfinite (delta) || !quad_at_bloom (outer, centre, delta, next, H))
+    return FALSE;
+  memcpy (quad, next, sizeof (next));
+  *bloom_px = delta;
+  *bloom_sigma_px = sqrt (var_sum) / n_sum;
   return TRUE;
 }
 
@@ -514,13 +907,18 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
 {
   const Plane im = { data, width, height, stride };
   TpRefineParams p;
-  double quad[4][2], out[4][2], max_shift = 0.0, halfwidth = INFINITY;
+  double quad[4][2], out[4][2], max_shift = 0.0, halfwidth = INFINITY, bloom = NAN;
+  double bloom_sigma = NAN, pp[2];
+  TagLight light;
   EdgeFit fits[4];
-  int pass;
+  int pass, n_inner_used[4] = { 0 };
 
   if (!check_args (data, width, height, stride, (const double (*)[2]) corners, params, error))
     return FALSE;
 
+  /* The principal point: the centre of vignetting (the image's centre without a camera). */
+  pp[0] = params->camera != NULL ? params->camera->K[2] : 0.5 * (width - 1);
+  pp[1] = params->camera != NULL ? params->camera->K[5] : 0.5 * (height - 1);
   /* A camera without distortion maps ideal pixels to themselves. */
   p = *params;
   if (p.camera != NULL && !tp_camera_has_distortion (p.camera))
@@ -532,6 +930,8 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
 
   for (pass = 0; pass < p.max_passes; pass++) {
     double H[9], next[4][2], moved = 0.0;
+    /* From the second pass on, the light the first one saw over the tag. */
+    const gboolean lit = pass > 0 && tag_light (fits, pp, &light);
 
     if (!tp_maths_quad_is_convex ((const double (*)[2]) quad, NULL)
         || !tp_quad_homography ((const double (*)[2]) quad, H)) {
@@ -541,9 +941,21 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
           corners[2][1], corners[3][0], corners[3][1], pass > 0 ? " after refinement" : "");
       return FALSE;
     }
-    for (int e = 0; e < 4; e++)
-      if (!measure_edge (&im, &p, H, (const double (*)[2]) quad, e, &fits[e], error))
+    for (int e = 0; e < 4; e++) {
+      static const double whole[1][2] = { { 0.0, 1.0 } };
+      const double middle[2] = {
+        0.5 * (quad[e][0] + quad[(e + 1) % 4][0]), 0.5 * (quad[e][1] + quad[(e + 1) % 4][1]),
+      };
+      double gradient[4];
+      const Segment seg = {
+        "quad edge", e, tag_corner[e], tag_corner[(e + 1) % 4], quad[e], quad[(e + 1) % 4],
+        whole, 1, p.end_modules / p.width_at_border, lit ? gradient : NULL,
+      };
+      if (lit)
+        light_at (&light, middle, FALSE, gradient);
+      if (!measure_edge (&im, &p, H, &seg, &fits[e], error))
         return FALSE;
+    }
     for (int c = 0; c < 4; c++) {
       if (!intersect (&fits[(c + 3) % 4].line, &fits[c].line, next[c])) {
         g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
@@ -553,11 +965,16 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
       moved = MAX (moved, hypot (next[c][0] - quad[c][0], next[c][1] - quad[c][1]));
     }
     memcpy (quad, next, sizeof (quad));
-    if (moved < CONVERGED_PX) {
+    if (moved < CONVERGED_PX && lit) {
       pass++;
       break;
     }
   }
+
+  if (p.modules != NULL
+      && !remove_bloom (&im, &p, fits, tag_light (fits, pp, &light) ? &light : NULL, quad,
+          &bloom, &bloom_sigma, n_inner_used))
+    bloom = bloom_sigma = NAN;
 
   memcpy (out, quad, sizeof (out));
   ideal_to_image (p.camera, &out[0][0], 4, &out[0][0]);
@@ -578,6 +995,9 @@ tp_refine_quad (const guint8 *data, int width, int height, int stride, double co
   if (stats != NULL) {
     stats->passes = pass;
     stats->max_shift_px = max_shift;
+    stats->bloom_px = bloom;
+    stats->bloom_sigma_px = bloom_sigma;
+    memcpy (stats->n_inner_used, n_inner_used, sizeof (n_inner_used));
     for (int e = 0; e < 4; e++) {
       stats->n_used[e] = fits[e].n_used;
       stats->n_rejected[e] = fits[e].n_rejected;

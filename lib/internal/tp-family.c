@@ -63,6 +63,28 @@ tp_family_code_count (const TpFamily *family)
   return n;
 }
 
+gboolean
+tp_family_modules (const apriltag_family_t *f, int id, guint8 *modules, gsize size,
+    int *width_at_border)
+{
+  const int w = f->width_at_border;
+
+  if (f->reversed_border || w < 3 || (gsize) (w * w) > size || id < 0 || (guint32) id >= f->ncodes)
+    return FALSE;
+  for (guint i = 0; i < f->nbits; i++)
+    if (f->bit_x[i] < 1 || f->bit_x[i] > (guint32) w - 2 || f->bit_y[i] < 1
+        || f->bit_y[i] > (guint32) w - 2)
+      return FALSE;
+  /* libapriltag's layout (apriltag_to_image): bit i is the (nbits - 1 - i)-th bit of the code,
+   * at module (bit_x, bit_y) of the width_at_border grid; the border is black. */
+  memset (modules, 0, (gsize) (w * w));
+  for (guint i = 0; i < f->nbits; i++)
+    if (f->codes[id] & ((guint64) 1 << (f->nbits - i - 1)))
+      modules[f->bit_y[i] * w + f->bit_x[i]] = 1;
+  *width_at_border = w;
+  return TRUE;
+}
+
 guint64
 tp_family_decode_table_bytes (const apriltag_family_t *family, int max_hamming)
 {

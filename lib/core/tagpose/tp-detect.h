@@ -44,10 +44,15 @@ typedef struct {
                                 and sit ~0.05 px outwards, which biases z; default TRUE */
   const TpCamera *camera;    /* borrowed, may be NULL: lens model for the edge fit, so that edges
                                 are straight in undistorted pixels; must outlive the detector */
+  gboolean correct_bloom;    /* with refine_corners: measure how far the camera's response moved
+                                the edges into the black (the inner edges of the border against
+                                the outer ones, tp-refine.h) and remove it; tag16h5, tag25h9,
+                                tag36h10, tag36h11 only; default TRUE */
 } TpDetectorParams;
 
 /* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
- * max hamming 2, min margin 0, border 4 px, corner refinement on, no camera. */
+ * max hamming 2, min margin 0, border 4 px, corner refinement and bloom correction on, no
+ * camera. */
 TP_API void tp_detector_params_init (TpDetectorParams *p);
 
 /* One detected tag. Plain value type. Pixel coordinates in OpenCV convention. */
@@ -60,6 +65,11 @@ typedef struct {
   double H[9];            /* homography from tag square [-1,1]^2 to pixels, row-major */
   gboolean refined;       /* TRUE when tagpose's edge fit replaced libapriltag's corners
                              (FALSE: refinement off, or it failed and libapriltag's are kept) */
+  double bloom_px;        /* how far the camera's response moved the tag's edges into the
+                             black, px, removed from the corners: the tag's own measurement
+                             (TpRefineStats.bloom_px) pooled with the frame's; NaN when no tag
+                             of the frame measured it */
+  double bloom_sigma_px;  /* standard error of the tag's own measurement, px; NaN if none */
 } TpDetection;
 
 typedef struct _TpDetector TpDetector;

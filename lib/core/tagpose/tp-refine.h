@@ -13,6 +13,15 @@
  * off the edge and fitted along it. A total least-squares line per edge (one robust rejection
  * round) and the intersections of adjacent lines give the corners; a second pass re-centres the
  * windows on the new lines. With a camera model the lines are fitted in undistorted pixels.
+ *
+ * Bloom. A blur spreads light across an edge symmetrically, but a response that is not linear
+ * (a sensor that clips, a gamma) turns that into a shift δ of every edge towards its black side
+ * (or its white side): the quad's edges move inwards, the tag looks smaller and farther. The
+ * inner edge of the black border, where a white data module meets it, moves outwards by the
+ * same δ, so the border's middle stays. Given the tag's modules, the inner edges are measured
+ * the same way and δ is the shift that makes the outer and inner edges one border of one
+ * module under one homography; the corners are then the outer edges moved back by δ.
+ * docs/REFINEMENT.md derives it and gives its limits.
  */
 #pragma once
 
@@ -40,6 +49,11 @@ typedef struct {
                                  early once no corner moves by more than 1e-4 px */
   const TpCamera *camera;     /* borrowed, may be NULL: its distortion is removed so that edges
                                  are fitted as straight lines; NULL = distortion-free image */
+  const guint8 *modules;      /* borrowed, may be NULL: the tag's modules inside the quad,
+                                 width_at_border² bytes, row by (tag y from -1 up) then column bx
+                                 (tag x from -1), nonzero = white, the black border included
+                                 (tp_refine_modules_for); with it the bloom is measured and
+                                 removed, see below; NULL = outer edges only */
 } TpRefineParams;
 
 /* Fills @p with the defaults above for tag36h11 (width_at_border 8), no camera. */
@@ -53,6 +67,13 @@ typedef struct {
   double residual_rms_px[4];  /* RMS distance of the kept samples from their line, px */
   double contrast[4];         /* mean |outer - inner| level along the edge, DN */
   double max_shift_px;        /* largest distance of a refined corner from its seed, px */
+  double bloom_px;            /* δ: how far the intensity response moved every black/white edge
+                                 into the black (px; + when white spreads, as when the sensor
+                                 clips), removed from the corners; NaN when not measured */
+  double bloom_sigma_px;      /* standard error of bloom_px from the inner edges' scatter, px;
+                                 NaN when not measured */
+  int n_inner_used[4];        /* samples of the black border's inner edge on each side that
+                                 measured it (0: no white data module there, or no modules) */
 } TpRefineStats;
 
 /* Refines @corners (seed in, result out, px) of the quad of one tag in a borrowed 8-bit plane
@@ -64,6 +85,22 @@ typedef struct {
  * would move farther than the window reaches; TAGPOSE_ERROR_INVALID_ARG for bad arguments. */
 TP_API gboolean tp_refine_quad (const guint8 *data, int width, int height, int stride,
     double corners[4][2], const TpRefineParams *params, TpRefineStats *stats, GError **error);
+
+#define TP_REFINE_MAX_MODULES 256   /* bytes of a module map: width_at_border up to 16 */
+
+/* Fills @modules (TP_REFINE_MAX_MODULES bytes, the layout of TpRefineParams.modules) with the
+ * modules of tag @id of libapriltag family @family_name. FALSE when the family is unknown,
+ * the id not in it, or its layout has no plain black border around the data (reversed-border
+ * and data-outside-the-border families: tagCircle*, tagStandard*, tagCustom*). */
+TP_API gboolean tp_refine_modules_for (const char *family_name, int id,
+    guint8 modules[TP_REFINE_MAX_MODULES], int *width_at_border);
+
+/* Moves every edge of the quad @corners (px, image; in and out) @distance_px outwards (away
+ * from its centre; negative: inwards), straight in undistorted pixels when @camera (may be NULL)
+ * has distortion, and re-intersects them: how a bloom other than the tag's own estimate is
+ * applied. FALSE, @corners untouched, when the quad is degenerate. */
+TP_API gboolean tp_refine_move_edges (double corners[4][2], const TpCamera *camera,
+    double distance_px);
 
 /* The homography H (row-major, H[8] = 1) from the tag square [-1, 1]² to pixels with corner i
  * the image of (-1, 1), (1, 1), (1, -1), (-1, -1), as libapriltag's detection H (up to scale).
