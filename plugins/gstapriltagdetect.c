@@ -68,6 +68,9 @@ static GParamSpec *effective_bit_depth_pspec;
 
 #define MAX_NTHREADS 256
 
+/* A tag is over-exposed when more than this share of the pixels near its edges clip. */
+#define OVEREXPOSED_FRACTION 0.01
+
 /* The widest GRAY16_LE samples: 16 significant bits. */
 #define MAX_BIT_DEPTH 16
 
@@ -95,6 +98,7 @@ struct _GstTagposeApriltagDetect
   GArray *detections;           /* TpDetection scratch */
   GArray *tags;                 /* TagposeTag scratch */
   gboolean failing;             /* the previous frame's detection failed (warn once per run) */
+  gboolean overexposed;         /* the previous frame had clipped tag edges (warn once per run) */
   /* The converted 8-bit luma (stride = width) of formats without one, reused across frames:
    * allocated in set_info() when the size changes, freed in stop(). */
   guint8 *luma8;
@@ -325,6 +329,7 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
     goto fail;
   }
   self->failing = FALSE;
+  self->overexposed = FALSE;
   return TRUE;
 
 fail:
@@ -544,6 +549,9 @@ tag_from_detection (const TpDetection * d, TagposeTag * tag)
   tag->decision_margin = d->decision_margin;
   memcpy (tag->center, d->center, sizeof tag->center);
   memcpy (tag->corners, d->corners, sizeof tag->corners);
+  tag->refined = d->refined;
+  tag->bloom_px = d->bloom_px;
+  tag->saturated_fraction = d->saturated_fraction;
 }
 
 static GstFlowReturn
@@ -555,6 +563,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   LumaPlane luma;
   GError *error = NULL;
   int n_border_dropped = 0;
+  guint saturated;
   gboolean ok;
 
   apply_settings (self);
@@ -575,9 +584,21 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   self->failing = !ok;
 
   g_array_set_size (self->tags, self->detections->len);
-  for (guint i = 0; i < self->detections->len; i++)
-    tag_from_detection (&g_array_index (self->detections, TpDetection, i),
-        &g_array_index (self->tags, TagposeTag, i));
+  saturated = 0;
+  for (guint i = 0; i < self->detections->len; i++) {
+    const TpDetection *d = &g_array_index (self->detections, TpDetection, i);
+    tag_from_detection (d, &g_array_index (self->tags, TagposeTag, i));
+    saturated += d->saturated_fraction > OVEREXPOSED_FRACTION;
+  }
+  /* Over-exposed frames: one warning per run of them (the bloom correction keeps the poses
+   * right, but clipped edges carry less information). */
+  if (saturated > 0 && !self->overexposed)
+    GST_ELEMENT_WARNING (self, STREAM, FAILED,
+        ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges): poses are "
+            "corrected, lower the exposure for less noise.", saturated, self->detections->len),
+        ("more than %.0f %% of the pixels within %d px of a tag's edges are at 255",
+            100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX));
+  self->overexposed = saturated > 0;
 
   meta = gst_buffer_add_tagpose_detection_meta (frame->buffer,
       tp_detector_get_params (self->detector)->family, luma.width, luma.height,

@@ -501,6 +501,73 @@ test_camera_lens_model (void **state)
   tp_lut_free (lut);
 }
 
+/* ---- Over-exposure: the bloom and the saturation in the meta, one warning per run ---- */
+
+static void
+test_overexposed_frames (void **state)
+{
+  GError *error = NULL;
+  TpCamera cam;
+  TpPose pose;
+  TpRenderParams rp;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
+  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  GstBus *bus = gst_bus_new ();
+  char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
+      LENS_WIDTH, LENS_HEIGHT);
+  /* Two runs of over-exposed frames, a correctly exposed one between them. */
+  const double exposure[] = { 2.0, 2.0, 1.0, 2.0 };
+  int n_warnings = 0;
+  GstMessage *msg;
+
+  gst_element_set_bus (h->element, bus);
+  gst_harness_set_src_caps_str (h, caps);
+  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 600, 600, 159.5, 119.5);
+  tp_pose_from_xyz_euler_deg (0.5, -0.3, 100, 4, -3, 9, &pose);
+  for (guint f = 0; f < G_N_ELEMENTS (exposure); f++) {
+    GstBuffer *out;
+    const TagposeDetectionMeta *meta;
+
+    tp_render_params_init (&rp);
+    rp.exposure = exposure[f];
+    assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
+    out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
+    meta = gst_buffer_get_tagpose_detection_meta (out);
+    assert_non_null (meta);
+    assert_int_equal (meta->n_tags, 1);
+    assert_true (meta->tags[0].refined);
+    print_message ("exposure x%g: bloom %.4f px, %.1f %% clipped at the edges\n", exposure[f],
+        meta->tags[0].bloom_px, 100.0 * meta->tags[0].saturated_fraction);
+    if (exposure[f] > 1.0) {
+      /* White at 440 DN before clipping, 0.8 px of blur: the edges move ~0.6 px. */
+      assert_true (meta->tags[0].bloom_px > 0.3 && meta->tags[0].bloom_px < 1.0);
+      assert_true (meta->tags[0].saturated_fraction > 0.2);
+    } else {
+      assert_double_near (meta->tags[0].bloom_px, 0.0, 0.002);
+      assert_double_near (meta->tags[0].saturated_fraction, 0.0, 0.0);
+    }
+    gst_buffer_unref (out);
+  }
+
+  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
+    GError *w = NULL;
+    gst_message_parse_warning (msg, &w, NULL);
+    assert_non_null (strstr (w->message, "over-exposed"));
+    g_error_free (w);
+    gst_message_unref (msg);
+    n_warnings++;
+  }
+  assert_int_equal (n_warnings, 2);
+
+  gst_element_set_bus (h->element, NULL);
+  gst_object_unref (bus);
+  gst_harness_teardown (h);
+  g_free (caps);
+  g_free (plane);
+  tp_lut_free (lut);
+}
+
 /* A camera file that cannot be read fails the start with an error naming it. */
 static void
 test_camera_bad_file (void **state)
@@ -1178,6 +1245,7 @@ main (int argc, char **argv)
     cmocka_unit_test (test_property_defaults_and_ranges),
     cmocka_unit_test (test_detector_error),
     cmocka_unit_test (test_camera_lens_model),
+    cmocka_unit_test (test_overexposed_frames),
     cmocka_unit_test (test_camera_bad_file),
     cmocka_unit_test (test_frames_libapriltag_cannot_take),
     cmocka_unit_test (test_camera_fixed_while_running),

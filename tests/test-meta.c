@@ -27,7 +27,11 @@ make_tags (TagposeTag tags[2])
   tags[0].center[1] = 99.5;
   const double c0[4][2] = { {99.5, 119.5}, {139.5, 119.5}, {139.5, 79.5}, {99.5, 79.5} };
   memcpy (tags[0].corners, c0, sizeof c0);
+  tags[0].refined = TRUE;
+  tags[0].bloom_px = 0.64;
+  tags[0].saturated_fraction = 0.25f;
   tags[1].id = 3;
+  tags[1].bloom_px = NAN;
   tags[1].decision_margin = 42.25f;
   tags[1].center[0] = 400.0;
   tags[1].center[1] = 300.0;
@@ -218,6 +222,12 @@ test_detection_scale (void **state)
   assert_double_near (dst->tags[1].center[0], 199.75, 1e-12);
   assert_double_near (dst->tags[1].center[1], 149.75, 1e-12);
   assert_double_near (dst->tags[1].corners[1][0], 209.75, 1e-12);
+  /* The bloom is a length: halved; the rest is copied. */
+  assert_double_near (dst->tags[0].bloom_px, 0.32, 1e-15);
+  assert_true (isnan (dst->tags[1].bloom_px));
+  assert_true (dst->tags[0].refined);
+  assert_false (dst->tags[1].refined);
+  assert_double_near (dst->tags[0].saturated_fraction, 0.25, 0);
   /* The source meta is untouched. */
   assert_double_near (src->tags[0].corners[0][0], 99.5, 0);
   gst_buffer_unref (dest);
@@ -241,6 +251,8 @@ test_detection_scale_anisotropic (void **state)
   /* x: (139.5 + 0.5) * 2 - 0.5; y: (79.5 + 0.5) / 2 - 0.5. */
   assert_double_near (dst->tags[0].corners[2][0], 279.5, 1e-12);
   assert_double_near (dst->tags[0].corners[2][1], 39.5, 1e-12);
+  /* ×2 across, ×1/2 down: the bloom scales by their geometric mean, 1. */
+  assert_double_near (dst->tags[0].bloom_px, 0.64, 1e-15);
   gst_buffer_unref (dest);
   gst_buffer_unref (buf);
 }

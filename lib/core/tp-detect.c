@@ -327,6 +327,33 @@ refine_detection (const TpDetector *det, const guint8 *data, int width, int heig
   d->refined = TRUE;
 }
 
+/* The share of the pixels within TP_DETECT_SATURATION_BAND_PX of the quad's edges (px along
+ * each edge, whole px across, nearest pixel) that are at 255. */
+static float
+edge_saturation (const guint8 *data, int width, int height, int stride, const double corners[4][2])
+{
+  guint64 n = 0, clipped = 0;
+
+  for (int e = 0; e < 4; e++) {
+    const double *a = corners[e], *b = corners[(e + 1) % 4];
+    double d[2] = { b[0] - a[0], b[1] - a[1] }, len = hypot (d[0], d[1]), nrm[2];
+    if (!(len >= 1.0))
+      continue;
+    nrm[0] = d[1] / len;
+    nrm[1] = -d[0] / len;
+    for (int i = 0; i <= (int) len; i++)
+      for (int k = -TP_DETECT_SATURATION_BAND_PX; k <= TP_DETECT_SATURATION_BAND_PX; k++) {
+        int u = (int) lround (a[0] + d[0] * i / len + k * nrm[0]);
+        int v = (int) lround (a[1] + d[1] * i / len + k * nrm[1]);
+        if (u < 0 || v < 0 || u >= width || v >= height)
+          continue;
+        n++;
+        clipped += data[(gsize) v * stride + u] == 255;
+      }
+  }
+  return n > 0 ? (float) ((double) clipped / n) : 0.0f;
+}
+
 /* The frame's bloom. One camera, one exposure and one focus give nearly one δ for every tag,
  * but a tag measures its own from a few short inner edges: its estimate scatters. Each tag's
  * δ is shrunk towards the frame's weighted mean by how much of its deviation the estimated
@@ -490,6 +517,8 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
     }
     if (det->params.refine_corners)
       refine_detection (det, data, width, height, stride, &d);
+    d.saturated_fraction = edge_saturation (data, width, height, stride,
+        (const double (*)[2]) d.corners);
     g_array_append_val (out, d);
   }
   apriltag_detections_destroy (found);

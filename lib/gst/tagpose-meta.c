@@ -122,6 +122,8 @@ tagpose_detection_meta_transform (GstBuffer * dest, GstMeta * meta,
       scale_point (dst->tags[i].center, sx, sy);
       for (guint c = 0; c < 4; c++)
         scale_point (dst->tags[i].corners[c], sx, sy);
+      /* A length across edges of every direction: the mean scale. */
+      dst->tags[i].bloom_px *= sqrt (sx * sy);
     }
   }
   return TRUE;

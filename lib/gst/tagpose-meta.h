@@ -22,6 +22,11 @@ typedef struct {
   gfloat decision_margin;   /* libapriltag's decision margin */
   gdouble center[2];        /* tag centre, px */
   gdouble corners[4][2];    /* corners in libapriltag order, px */
+  gboolean refined;         /* the corners are tagpose's edge fit (else libapriltag's) */
+  gdouble bloom_px;         /* how far the camera's response moved the edges into the black,
+                               removed from the corners, px (docs/REFINEMENT.md); NaN if not
+                               measured */
+  gfloat saturated_fraction; /* share of clipped (255) pixels within 4 px of the quad's edges */
 } TagposeTag;
 
 typedef struct {

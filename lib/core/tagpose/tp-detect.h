@@ -50,6 +50,10 @@ typedef struct {
                                 tag36h10, tag36h11 only; default TRUE */
 } TpDetectorParams;
 
+/* Half-width of the band around a tag's quad edges whose clipped pixels
+ * TpDetection.saturated_fraction counts, px. */
+#define TP_DETECT_SATURATION_BAND_PX 4
+
 /* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
  * max hamming 2, min margin 0, border 4 px, corner refinement and bloom correction on, no
  * camera. */
@@ -70,6 +74,8 @@ typedef struct {
                              (TpRefineStats.bloom_px) pooled with the frame's; NaN when no tag
                              of the frame measured it */
   double bloom_sigma_px;  /* standard error of the tag's own measurement, px; NaN if none */
+  float saturated_fraction; /* share of the pixels within TP_DETECT_SATURATION_BAND_PX of the
+                             quad's edges that are at 255 (the sensor or the 8 bits clipped) */
 } TpDetection;
 
 typedef struct _TpDetector TpDetector;
