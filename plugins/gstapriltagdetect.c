@@ -99,6 +99,8 @@ struct _GstTagposeApriltagDetect
   GArray *tags;                 /* TagposeTag scratch */
   gboolean failing;             /* the previous frame's detection failed (warn once per run) */
   gboolean overexposed;         /* the previous frame had clipped tag edges (warn once per run) */
+  gchar *camera_file;           /* the file @camera came from: camera_path, or pnp's */
+  gboolean asked_downstream;    /* TAGPOSE_CAMERA_QUERY was sent this run */
   /* The converted 8-bit luma (stride = width) of formats without one, reused across frames:
    * allocated in set_info() when the size changes, freed in stop(). */
   guint8 *luma8;
@@ -318,7 +320,11 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
     self->have_camera = FALSE;
     goto fail;
   }
-  g_free (camera_path);
+  g_free (self->camera_file);
+  self->camera_file = self->have_camera ? camera_path : NULL;
+  if (!self->have_camera)
+    g_free (camera_path);
+  self->asked_downstream = FALSE;
   settings.camera = self->have_camera ? &self->camera : NULL;
   clamp_max_hamming (self, &settings);
   self->detector = tp_detector_new (&settings, &error);
@@ -346,6 +352,8 @@ gst_tagpose_apriltag_detect_stop (GstBaseTransform * trans)
 
   g_clear_pointer (&self->detector, tp_detector_free);
   g_clear_pointer (&self->luma8, g_free);
+  g_clear_pointer (&self->camera_file, g_free);
+  self->have_camera = FALSE;
   self->luma8_size = 0;
   GST_OBJECT_LOCK (self);
   self->running = FALSE;
@@ -541,6 +549,49 @@ apply_settings (GstTagposeApriltagDetect * self)
   }
 }
 
+/* The lens model, given once: asks downstream (pnp) for its camera file. Without a camera of
+ * its own the element takes pnp's, so that the corners are measured with the lens pnp solves
+ * with; with one, pnp's must be the same model. FALSE (an error posted) when they differ. */
+static gboolean
+ask_downstream_camera (GstTagposeApriltagDetect * self)
+{
+  GstQuery *query = gst_query_new_custom (GST_QUERY_CUSTOM,
+      gst_structure_new_empty (TAGPOSE_CAMERA_QUERY));
+  const gchar *location = NULL;
+  gboolean ok = TRUE;
+
+  self->asked_downstream = TRUE;
+  if (gst_pad_peer_query (GST_BASE_TRANSFORM_SRC_PAD (self), query))
+    location = gst_structure_get_string (gst_query_get_structure (query), "location");
+  if (location != NULL) {
+    TpCamera theirs;
+    GError *error = NULL;
+
+    if (!tp_camera_load (location, &theirs, &error)) {
+      GST_ELEMENT_WARNING (self, RESOURCE, SETTINGS,
+          ("Cannot load the camera file pnp was given: %s", error->message),
+          ("corners are measured %s", self->have_camera ? "with camera=" : "without a lens model"));
+      g_error_free (error);
+    } else if (self->have_camera && !tp_camera_same_model (&self->camera, &theirs)) {
+      GST_ELEMENT_ERROR (self, RESOURCE, SETTINGS,
+          ("apriltagdetect camera=%s and pnp camera=%s are different lens models; give the "
+              "camera file to one of them, the other takes it", self->camera_file, location),
+          (NULL));
+      ok = FALSE;
+    } else if (!self->have_camera) {
+      GST_INFO_OBJECT (self, "measuring corners with pnp's camera %s", location);
+      self->camera = theirs;
+      self->have_camera = TRUE;
+      self->camera_file = g_strdup (location);
+      GST_OBJECT_LOCK (self);
+      self->settings_changed = TRUE;
+      GST_OBJECT_UNLOCK (self);
+    }
+  }
+  gst_query_unref (query);
+  return ok;
+}
+
 static void
 tag_from_detection (const TpDetection * d, TagposeTag * tag)
 {
@@ -566,6 +617,8 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   guint saturated;
   gboolean ok;
 
+  if (!self->asked_downstream && !ask_downstream_camera (self))
+    return GST_FLOW_ERROR;
   apply_settings (self);
   luma_plane (self, frame, &luma);
 
@@ -604,6 +657,11 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
       tp_detector_get_params (self->detector)->family, luma.width, luma.height,
       (const TagposeTag *) self->tags->data, self->tags->len);
   meta->n_border_dropped = n_border_dropped;
+  if (self->have_camera) {
+    meta->has_camera = TRUE;
+    meta->camera = self->camera;
+    meta->camera_file = g_quark_from_string (self->camera_file);
+  }
   if (!ok)
     GST_META_FLAG_SET (meta, TAGPOSE_DETECTION_META_FLAG_FAILED);
 

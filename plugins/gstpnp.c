@@ -71,7 +71,8 @@ struct _GstTagposePnp
   TpLut *lut;
   gchar *lut_path_in_use;       /* the file @lut came from, for messages */
   GQuark lut_family;
-  TpCamera camera;
+  TpCamera camera;              /* the lens model solves use: camera_path's, else the meta's */
+  gchar *camera_path_in_use;    /* camera_path as loaded, NULL without the property */
 
   /* What this run saw (reset in start()): written by the streaming thread under the object
    * lock, read by the `stats` property. */
@@ -81,6 +82,10 @@ struct _GstTagposePnp
   GArray *unknown_ids;          /* gint, sorted, each id once */
 
   /* Streaming thread only. */
+  gint caps_width, caps_height; /* the video's size, 0 before caps */
+  gboolean have_camera;         /* @camera is set (from the property or a meta) */
+  GQuark camera_checked;        /* the meta's camera file last found to match ours */
+  gboolean warned_lens;
   gboolean warned_caps_size;
   gboolean warned_no_detections;
   gboolean warned_family;
@@ -341,9 +346,9 @@ gst_tagpose_pnp_start (GstBaseTransform * trans)
   self->running = TRUE;         /* from now on the paths are the files in use */
   GST_OBJECT_UNLOCK (self);
 
-  if (lut_path == NULL || camera_path == NULL) {
-    GST_ELEMENT_ERROR (self, RESOURCE, NOT_FOUND,
-        ("The %s property is not set", lut_path == NULL ? "tag-lut" : "camera"), (NULL));
+  /* The camera may instead come with the detections, from apriltagdetect's camera. */
+  if (lut_path == NULL) {
+    GST_ELEMENT_ERROR (self, RESOURCE, NOT_FOUND, ("The tag-lut property is not set"), (NULL));
     goto fail;
   }
   lut = tp_lut_load (lut_path, &err);
@@ -351,21 +356,29 @@ gst_tagpose_pnp_start (GstBaseTransform * trans)
     post_load_error (self, "tag-lut", lut_path, err);
     goto fail;
   }
-  if (!tp_camera_load (camera_path, &camera, &err)) {
+  if (camera_path != NULL && !tp_camera_load (camera_path, &camera, &err)) {
     post_load_error (self, "camera", camera_path, err);
     goto fail;
   }
-  GST_INFO_OBJECT (self, "LUT %s: %u %s tags in %s; camera %s: %dx%d px", lut_path,
-      tp_lut_size (lut), lut->family, lut->unit, camera_path, camera.width, camera.height);
+  GST_INFO_OBJECT (self, "LUT %s: %u %s tags in %s; camera %s", lut_path, tp_lut_size (lut),
+      lut->family, lut->unit, camera_path ? camera_path : "from the detections");
 
   GST_OBJECT_LOCK (self);
   self->lut = lut;
   g_free (self->lut_path_in_use);
   self->lut_path_in_use = lut_path;
   self->lut_family = g_quark_from_string (lut->family);
-  self->camera = camera;
+  if (camera_path != NULL)
+    self->camera = camera;
+  g_free (self->camera_path_in_use);
+  self->camera_path_in_use = camera_path;
+  camera_path = NULL;
   reset_stats_locked (self);
   GST_OBJECT_UNLOCK (self);
+  self->have_camera = self->camera_path_in_use != NULL;
+  self->camera_checked = 0;
+  self->warned_lens = FALSE;
+  self->caps_width = self->caps_height = 0;
   self->warned_caps_size = FALSE;
   self->warned_no_detections = FALSE;
   self->warned_family = FALSE;
@@ -396,6 +409,21 @@ gst_tagpose_pnp_stop (GstBaseTransform * trans)
   return TRUE;
 }
 
+/* Intrinsics only hold for the image size they were calibrated at: warns once. */
+static void
+check_caps_size (GstTagposePnp * self)
+{
+  if (!self->have_camera || self->caps_width == 0 || self->warned_caps_size)
+    return;
+  if (self->caps_width != self->camera.width || self->caps_height != self->camera.height) {
+    GST_ELEMENT_WARNING (self, STREAM, FORMAT,
+        ("The video is %dx%d px but the camera was calibrated at %dx%d px; poses will be wrong",
+            self->caps_width, self->caps_height, self->camera.width, self->camera.height),
+        (NULL));
+    self->warned_caps_size = TRUE;
+  }
+}
+
 static gboolean
 gst_tagpose_pnp_set_caps (GstBaseTransform * trans, GstCaps * incaps, GstCaps * outcaps)
 {
@@ -406,14 +434,75 @@ gst_tagpose_pnp_set_caps (GstBaseTransform * trans, GstCaps * incaps, GstCaps * 
   if (!gst_structure_get_int (s, "width", &width) ||
       !gst_structure_get_int (s, "height", &height))
     return TRUE;
+  self->caps_width = width;
+  self->caps_height = height;
+  check_caps_size (self);
+  return TRUE;
+}
 
-  /* Intrinsics only hold for the image size they were calibrated at. */
-  if ((width != self->camera.width || height != self->camera.height) &&
-      !self->warned_caps_size) {
-    GST_ELEMENT_WARNING (self, STREAM, FORMAT,
-        ("The video is %dx%d px but the camera was calibrated at %dx%d px; poses will be wrong",
-            width, height, self->camera.width, self->camera.height), (NULL));
-    self->warned_caps_size = TRUE;
+/* The camera file given once: answers apriltagdetect's TAGPOSE_CAMERA_QUERY with ours. */
+static gboolean
+gst_tagpose_pnp_query (GstBaseTransform * trans, GstPadDirection direction, GstQuery * query)
+{
+  GstTagposePnp *self = GST_TAGPOSE_PNP (trans);
+
+  if (direction == GST_PAD_SINK && GST_QUERY_TYPE (query) == GST_QUERY_CUSTOM
+      && gst_query_get_structure (query) != NULL
+      && gst_structure_has_name (gst_query_get_structure (query), TAGPOSE_CAMERA_QUERY)) {
+    gchar *location;
+    GST_OBJECT_LOCK (self);
+    location = g_strdup (self->camera_path_in_use);
+    GST_OBJECT_UNLOCK (self);
+    if (location != NULL) {
+      gst_structure_set (gst_query_writable_structure (query), "location", G_TYPE_STRING,
+          location, NULL);
+      g_free (location);
+      return TRUE;
+    }
+  }
+  return GST_BASE_TRANSFORM_CLASS (gst_tagpose_pnp_parent_class)->query (trans, direction, query);
+}
+
+/* The lens model for the frame's detections: ours must be the one the corners were measured
+ * with; without one, theirs. FALSE (an error posted) when they differ or there is none. */
+static gboolean
+take_camera (GstTagposePnp * self, const TagposeDetectionMeta * det)
+{
+  if (det->has_camera && self->camera_path_in_use != NULL) {
+    if (det->camera_file != self->camera_checked) {
+      if (!tp_camera_same_model (&self->camera, &det->camera)) {
+        GST_ELEMENT_ERROR (self, RESOURCE, SETTINGS,
+            ("pnp camera=%s and the lens model apriltagdetect measured the corners with (%s) "
+                "differ; give the camera file to one of them, the other takes it",
+                self->camera_path_in_use, det->camera_file ? g_quark_to_string (det->camera_file)
+                : "no file"), (NULL));
+        return FALSE;
+      }
+      self->camera_checked = det->camera_file;
+    }
+  } else if (det->has_camera) {
+    gboolean first = !self->have_camera;
+    self->camera = det->camera;
+    self->have_camera = TRUE;
+    if (first) {
+      GST_INFO_OBJECT (self, "solving with the camera of the detections (%s)",
+          det->camera_file ? g_quark_to_string (det->camera_file) : "no file");
+      check_caps_size (self);
+    }
+  } else if (self->camera_path_in_use != NULL) {
+    /* Corners measured without the lens: the edge fit bent them by the distortion. */
+    if (tp_camera_has_distortion (&self->camera) && !self->warned_lens) {
+      GST_ELEMENT_WARNING (self, STREAM, FAILED,
+          ("The corners were measured without the lens model of camera=%s, which has "
+              "distortion: give the camera file to apriltagdetect too (or only to it)",
+              self->camera_path_in_use), (NULL));
+      self->warned_lens = TRUE;
+    }
+  } else if (!self->have_camera) {
+    /* (Once a meta brought one, it stays in use.) */
+    GST_ELEMENT_ERROR (self, RESOURCE, NOT_FOUND,
+        ("No lens model: set the camera property of pnp or of apriltagdetect"), (NULL));
+    return FALSE;
   }
   return TRUE;
 }
@@ -592,6 +681,8 @@ gst_tagpose_pnp_transform_ip (GstBaseTransform * trans, GstBuffer * buf)
     return GST_FLOW_OK;
   }
 
+  if (!take_camera (self, det))
+    return GST_FLOW_ERROR;
   if (det->family != self->lut_family) {
     note_family_mismatch (self, det);
     pose->n_unknown = det->n_tags;
@@ -650,6 +741,7 @@ gst_tagpose_pnp_finalize (GObject * object)
 
   g_free (self->tag_lut_path);
   g_free (self->camera_path);
+  g_free (self->camera_path_in_use);
   g_free (self->lut_path_in_use);
   g_array_unref (self->unknown_ids);
   g_clear_pointer (&self->lut, tp_lut_free);
@@ -720,6 +812,7 @@ gst_tagpose_pnp_class_init (GstTagposePnpClass * klass)
   trans_class->set_caps = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_set_caps);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_transform_ip);
   trans_class->sink_event = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_sink_event);
+  trans_class->query = GST_DEBUG_FUNCPTR (gst_tagpose_pnp_query);
 
   gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_SOLVER, 0);
   gst_type_mark_as_plugin_api (GST_TYPE_TAGPOSE_PNP_MODE, 0);

@@ -501,6 +501,94 @@ test_camera_lens_model (void **state)
   tp_lut_free (lut);
 }
 
+/* The lens model given once, to pnp downstream: apriltagdetect measures the corners with it
+ * (as accurately as with its own camera property), and the meta says so. Given to both and
+ * different, the first frame fails with an error naming both files. */
+static void
+test_camera_from_pnp (void **state)
+{
+  GError *error = NULL;
+  TpCamera cam, other;
+  TpPose pose;
+  TpRenderParams rp;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
+  char *dir = tp_test_tmpdir (), *path = g_build_filename (dir, "lens.yml", NULL);
+  char *other_path = g_build_filename (dir, "other.yml", NULL);
+  char *lut_path = g_build_filename (dir, "one.lut", NULL);
+  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
+  double want[4][2], worst = 0;
+  GstHarness *h;
+  GstBuffer *out;
+  TagposeDetectionMeta *meta;
+  gchar *desc;
+  GstBus *bus;
+  GstMessage *msg;
+
+  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 300, 300, 159.5, 119.5);
+  cam.n_dist = 5;
+  cam.dist[0] = -0.35;
+  cam.dist[1] = 0.12;
+  other = cam;
+  other.dist[0] = -0.30;
+  assert_true (tp_camera_save (&cam, path, &error));
+  assert_true (tp_camera_save (&other, other_path, &error));
+  assert_true (tp_lut_save (lut, lut_path, &error));
+  tp_pose_from_xyz_euler_deg (12, 8, 100, 4, -3, 9, &pose);
+  tp_render_params_init (&rp);
+  assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
+
+  desc = g_strdup_printf ("apriltagdetect quad-decimate=1 ! pnp tag-lut=\"%s\" camera=\"%s\"",
+      lut_path, path);
+  h = gst_harness_new_parse (desc);
+  g_free (desc);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=320,height=240,framerate=30/1");
+  out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
+  meta = gst_buffer_get_tagpose_detection_meta (out);
+  assert_non_null (meta);
+  assert_int_equal (meta->n_tags, 1);
+  assert_true (meta->has_camera);
+  assert_string_equal (g_quark_to_string (meta->camera_file), path);
+  assert_true (tp_camera_same_model (&meta->camera, &cam));
+  tp_camera_project (&cam, &pose, &tp_lut_get (lut, 0)->corners[0][0], 4, &want[0][0]);
+  for (int c = 0; c < 4; c++)
+    worst = MAX (worst, hypot (meta->tags[0].corners[c][0] - want[c][0],
+            meta->tags[0].corners[c][1] - want[c][1]));
+  print_message ("corner error with pnp's lens model %.4f px\n", worst);
+  /* As with the camera property itself (measured 0.0022 px, without a lens model 0.2 px). */
+  assert_true (worst < 0.006);
+  gst_buffer_unref (out);
+  gst_harness_teardown (h);
+
+  desc = g_strdup_printf ("apriltagdetect camera=\"%s\" ! pnp tag-lut=\"%s\" camera=\"%s\"",
+      other_path, lut_path, path);
+  h = gst_harness_new_parse (desc);
+  g_free (desc);
+  bus = gst_bus_new ();
+  gst_element_set_bus (h->element, bus);
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=320,height=240,framerate=30/1");
+  assert_int_equal (gst_harness_push (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT)),
+      GST_FLOW_ERROR);
+  msg = gst_bus_pop_filtered (bus, GST_MESSAGE_ERROR);
+  assert_non_null (msg);
+  gst_message_parse_error (msg, &error, NULL);
+  print_message ("error: %s\n", error->message);
+  assert_non_null (strstr (error->message, path));
+  assert_non_null (strstr (error->message, other_path));
+  g_clear_error (&error);
+  gst_message_unref (msg);
+  gst_element_set_bus (h->element, NULL);
+  gst_object_unref (bus);
+  gst_harness_teardown (h);
+
+  tp_test_rmtree (dir);
+  g_free (path);
+  g_free (other_path);
+  g_free (lut_path);
+  g_free (dir);
+  g_free (plane);
+  tp_lut_free (lut);
+}
+
 /* ---- Over-exposure: the bloom and the saturation in the meta, one warning per run ---- */
 
 static void
@@ -1246,6 +1334,7 @@ main (int argc, char **argv)
     cmocka_unit_test (test_detector_error),
     cmocka_unit_test (test_camera_lens_model),
     cmocka_unit_test (test_overexposed_frames),
+    cmocka_unit_test (test_camera_from_pnp),
     cmocka_unit_test (test_camera_bad_file),
     cmocka_unit_test (test_frames_libapriltag_cannot_take),
     cmocka_unit_test (test_camera_fixed_while_running),

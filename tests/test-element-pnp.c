@@ -707,9 +707,154 @@ test_bad_files (void **state)
       "/nonexistent/cam.yml");
   check_start_fails (fx, fx->lut_path, bad_cam, GST_RESOURCE_ERROR_SETTINGS, bad_cam);
   check_start_fails (fx, NULL, fx->camera_path, GST_RESOURCE_ERROR_NOT_FOUND, "tag-lut");
-  check_start_fails (fx, fx->lut_path, NULL, GST_RESOURCE_ERROR_NOT_FOUND, "camera");
   g_free (bad_lut);
   g_free (bad_cam);
+}
+
+/* Pushes a detection meta carrying @cam (NULL: none) as the lens the corners were measured
+ * with; returns the flow of the push (the output is dropped). */
+static GstFlowReturn
+push_with_camera (Fixture * fx, GstHarness * h, const TpCamera * cam, const char *file)
+{
+  GstBuffer *buf = gst_harness_create_buffer (h, 64), *out;
+  TagposeDetectionMeta *meta = gst_buffer_add_tagpose_detection_meta (buf, "tag36h11",
+      fx->cam.width, fx->cam.height, fx->tags, fx->n_tags);
+  GstFlowReturn ret;
+
+  if (cam != NULL) {
+    meta->has_camera = TRUE;
+    meta->camera = *cam;
+    meta->camera_file = g_quark_from_string (file);
+  }
+  ret = gst_harness_push (h, buf);
+  if (ret == GST_FLOW_OK) {
+    TagposePoseMeta *pose;
+    out = gst_harness_pull (h);
+    pose = gst_buffer_get_tagpose_pose_meta (out);
+    assert_non_null (pose);
+    assert_true (pose->joint_valid);
+    assert_pose_near (&pose->joint, &fx->truth);
+    gst_buffer_unref (out);
+  }
+  return ret;
+}
+
+/* The lens model given once: pnp without a camera solves with the detections' one; with one
+ * it must match theirs; without any there is no pose, and a clear error. */
+static void
+test_camera_given_once (void **state)
+{
+  Fixture *fx = *state;
+  GstElement *pnp;
+  GstHarness *h;
+  GstMessage *msg;
+  GError *err = NULL;
+  TpCamera other = fx->cam;
+
+  /* No camera property: the meta's. */
+  pnp = new_pnp (fx, fx->lut_path, NULL);
+  gst_util_set_object_arg (G_OBJECT (pnp), "mode", "joint");
+  h = gst_harness_new_with_element (pnp, "sink", "src");
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=2448,height=2048");
+  assert_int_equal (push_with_camera (fx, h, &fx->cam, "det.yml"), GST_FLOW_OK);
+  assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING | GST_MESSAGE_ERROR));
+  /* None at all: an error naming both properties. */
+  assert_int_equal (push_with_camera (fx, h, NULL, NULL), GST_FLOW_OK);
+  gst_harness_teardown (h);
+  gst_object_unref (pnp);
+
+  pnp = new_pnp (fx, fx->lut_path, NULL);
+  h = gst_harness_new_with_element (pnp, "sink", "src");
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=2448,height=2048");
+  assert_int_equal (push_with_camera (fx, h, NULL, NULL), GST_FLOW_ERROR);
+  msg = gst_bus_pop_filtered (fx->bus, GST_MESSAGE_ERROR);
+  assert_non_null (msg);
+  gst_message_parse_error (msg, &err, NULL);
+  assert_non_null (strstr (err->message, "No lens model"));
+  g_clear_error (&err);
+  gst_message_unref (msg);
+  gst_harness_teardown (h);
+  gst_object_unref (pnp);
+
+  /* Both: the same model passes, another fails naming both files. */
+  pnp = new_pnp (fx, fx->lut_path, fx->camera_path);
+  gst_util_set_object_arg (G_OBJECT (pnp), "mode", "joint");
+  h = gst_harness_new_with_element (pnp, "sink", "src");
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=2448,height=2048");
+  assert_int_equal (push_with_camera (fx, h, &fx->cam, "same.yml"), GST_FLOW_OK);
+  other.K[0] *= 1.001;
+  assert_int_equal (push_with_camera (fx, h, &other, "other.yml"), GST_FLOW_ERROR);
+  msg = gst_bus_pop_filtered (fx->bus, GST_MESSAGE_ERROR);
+  assert_non_null (msg);
+  gst_message_parse_error (msg, &err, NULL);
+  print_message ("error: %s\n", err->message);
+  assert_non_null (strstr (err->message, fx->camera_path));
+  assert_non_null (strstr (err->message, "other.yml"));
+  g_clear_error (&err);
+  gst_message_unref (msg);
+  gst_harness_teardown (h);
+  gst_object_unref (pnp);
+}
+
+/* pnp answers apriltagdetect's camera query with its camera file, and only when it has one. */
+static void
+test_camera_query (void **state)
+{
+  Fixture *fx = *state;
+  for (int with = 0; with < 2; with++) {
+    GstElement *pnp = new_pnp (fx, fx->lut_path, with ? fx->camera_path : NULL);
+    GstHarness *h = gst_harness_new_with_element (pnp, "sink", "src");
+    GstQuery *q = gst_query_new_custom (GST_QUERY_CUSTOM,
+        gst_structure_new_empty (TAGPOSE_CAMERA_QUERY));
+    const gchar *location;
+
+    gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=2448,height=2048");
+    assert_int_equal (gst_pad_peer_query (h->srcpad, q), with);
+    location = gst_structure_get_string (gst_query_get_structure (q), "location");
+    if (with)
+      assert_string_equal (location, fx->camera_path);
+    else
+      assert_null (location);
+    gst_query_unref (q);
+    gst_harness_teardown (h);
+    gst_object_unref (pnp);
+  }
+}
+
+/* A distorted lens given to pnp alone, with corners measured without it: one warning. */
+static void
+test_lens_without_corner_model_warns (void **state)
+{
+  Fixture *fx = *state;
+  TpCamera distorted = fx->cam;
+  char *path;
+  GstElement *pnp;
+  GstHarness *h;
+  GstMessage *msg;
+  GError *err = NULL;
+
+  distorted.n_dist = 5;
+  distorted.dist[0] = -0.05;
+  if (fx->tmpdir == NULL)
+    fx->tmpdir = tp_test_tmpdir ();
+  path = g_build_filename (fx->tmpdir, "distorted.yml", NULL);
+  assert_true (tp_camera_save (&distorted, path, &err));
+  pnp = new_pnp (fx, fx->lut_path, path);
+  h = gst_harness_new_with_element (pnp, "sink", "src");
+  gst_harness_set_src_caps_str (h, "video/x-raw,format=GRAY8,width=2448,height=2048");
+  for (int i = 0; i < 3; i++)
+    gst_buffer_unref (push_detections (fx, h, "tag36h11", fx->tags, fx->n_tags));
+  msg = gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING);
+  assert_non_null (msg);
+  gst_message_parse_warning (msg, &err, NULL);
+  assert_non_null (strstr (err->message, "without the lens model"));
+  assert_non_null (strstr (err->message, path));
+  g_clear_error (&err);
+  gst_message_unref (msg);
+  assert_null (gst_bus_pop_filtered (fx->bus, GST_MESSAGE_WARNING));
+  gst_harness_teardown (h);
+  gst_object_unref (pnp);
+  g_free (path);
 }
 
 /* The files are read at start: a new path while running is refused, and used after a restart. */
@@ -795,6 +940,9 @@ main (void)
     cmocka_unit_test_setup_teardown (test_solver_and_mode_while_playing, setup, teardown),
     cmocka_unit_test_setup_teardown (test_replaces_old_pose_meta, setup, teardown),
     cmocka_unit_test_setup_teardown (test_caps_size_warning, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_camera_given_once, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_camera_query, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_lens_without_corner_model_warns, setup, teardown),
     cmocka_unit_test_setup_teardown (test_bad_files, setup, teardown),
     cmocka_unit_test_setup_teardown (test_paths_fixed_while_running, setup, teardown),
     cmocka_unit_test_setup_teardown (test_paths_change_refused_while_playing, setup, teardown),

@@ -55,6 +55,24 @@ full_coefficients (const TpCamera *cam, double k[TP_CAMERA_MAX_DIST])
   memcpy (k, cam->dist, sizeof (double) * n);
 }
 
+gboolean
+tp_camera_same_model (const TpCamera *a, const TpCamera *b)
+{
+  double ka[TP_CAMERA_MAX_DIST], kb[TP_CAMERA_MAX_DIST];
+
+  if (a->width != b->width || a->height != b->height)
+    return FALSE;
+  for (int i = 0; i < 9; i++)
+    if (!(fabs (a->K[i] - b->K[i]) <= 1e-9 * MAX (1.0, fabs (a->K[i]))))
+      return FALSE;
+  full_coefficients (a, ka);
+  full_coefficients (b, kb);
+  for (int i = 0; i < TP_CAMERA_MAX_DIST; i++)
+    if (!(fabs (ka[i] - kb[i]) <= 1e-12))
+      return FALSE;
+  return TRUE;
+}
+
 /* OpenCV's computeTiltProjectionMatrix: the homography of a sensor tilted by tau_x, tau_y
  * (radians), applied to distorted normalised points. */
 static void

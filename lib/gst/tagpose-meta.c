@@ -79,6 +79,9 @@ tagpose_detection_meta_init (GstMeta * meta, gpointer params, GstBuffer * buffer
   dmeta->n_tags = 0;
   dmeta->tags = NULL;
   dmeta->n_border_dropped = 0;
+  dmeta->has_camera = FALSE;
+  memset (&dmeta->camera, 0, sizeof dmeta->camera);
+  dmeta->camera_file = 0;
   return TRUE;
 }
 
@@ -112,6 +115,9 @@ tagpose_detection_meta_transform (GstBuffer * dest, GstMeta * meta,
     return FALSE;
   dst->n_border_dropped = src->n_border_dropped;
   dst->meta.flags |= src->meta.flags & TAGPOSE_DETECTION_META_FLAG_FAILED;
+  dst->has_camera = src->has_camera;
+  dst->camera = src->camera;
+  dst->camera_file = src->camera_file;
 
   if (scale) {
     const GstVideoMetaTransform *trans = data;
@@ -124,6 +130,18 @@ tagpose_detection_meta_transform (GstBuffer * dest, GstMeta * meta,
         scale_point (dst->tags[i].corners[c], sx, sy);
       /* A length across edges of every direction: the mean scale. */
       dst->tags[i].bloom_px *= sqrt (sx * sy);
+    }
+    if (dst->has_camera) {
+      /* The same lens on the rescaled image: focal lengths scale, the principal point maps
+       * like any point; distortion is in normalised coordinates and stays. */
+      double pp[2] = { dst->camera.K[2], dst->camera.K[5] };
+      scale_point (pp, sx, sy);
+      dst->camera.K[0] *= sx;
+      dst->camera.K[4] *= sy;
+      dst->camera.K[2] = pp[0];
+      dst->camera.K[5] = pp[1];
+      dst->camera.width = dst->width;
+      dst->camera.height = dst->height;
     }
   }
   return TRUE;

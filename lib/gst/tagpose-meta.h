@@ -10,6 +10,7 @@
 
 #include <gst/gst.h>
 #include <tagpose/tp-pose.h>
+#include <tagpose/tp-camera.h>
 
 G_BEGIN_DECLS
 
@@ -36,6 +37,9 @@ typedef struct {
   guint n_tags;             /* number of entries in @tags */
   TagposeTag *tags;         /* owned by the meta */
   guint n_border_dropped;   /* detections dropped because they touched the image border */
+  gboolean has_camera;      /* the corners were measured with the lens model @camera */
+  TpCamera camera;          /* that model, in this meta's pixels (valid when @has_camera) */
+  GQuark camera_file;       /* the file it was read from, 0 if none */
 } TagposeDetectionMeta;
 
 TP_API GType tagpose_detection_meta_api_get_type (void);
@@ -43,10 +47,16 @@ TP_API GType tagpose_detection_meta_api_get_type (void);
 TP_API const GstMetaInfo *tagpose_detection_meta_get_info (void);
 #define TAGPOSE_DETECTION_META_INFO (tagpose_detection_meta_get_info ())
 
-/* Adds a detection meta holding a copy of @tags (@n entries, may be 0). Returns the meta, owned
- * by @buffer. The buffer must be writable. */
+/* Adds a detection meta holding a copy of @tags (@n entries, may be 0), without a camera
+ * (set has_camera, camera and camera_file after). Returns the meta, owned by @buffer. The
+ * buffer must be writable. */
 TP_API TagposeDetectionMeta *gst_buffer_add_tagpose_detection_meta (GstBuffer *buffer,
     const gchar *family, guint width, guint height, const TagposeTag *tags, guint n);
+
+/* The custom query (GST_QUERY_CUSTOM, a structure of this name) by which the lens model is
+ * given once for the whole pipeline: apriltagdetect sends it downstream at its first frame,
+ * and pnp answers with the field "location" (string), the camera file it was given. */
+#define TAGPOSE_CAMERA_QUERY "tagpose-camera"
 
 /* Set in the meta's flags when detection failed on this frame (the meta then holds no tags). */
 #define TAGPOSE_DETECTION_META_FLAG_FAILED ((GstMetaFlags) GST_META_FLAG_LAST)

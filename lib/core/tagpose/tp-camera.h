@@ -48,6 +48,10 @@ TP_API gboolean tp_camera_load (const char *path, TpCamera *cam, GError **error)
  * (.yml/.yaml, .xml, .json). */
 TP_API gboolean tp_camera_save (const TpCamera *cam, const char *path, GError **error);
 
+/* TRUE when @a and @b are the same model: the same size, K within 1e-9 relative, the
+ * distortion coefficients (missing ones are 0) within 1e-12. */
+TP_API gboolean tp_camera_same_model (const TpCamera *a, const TpCamera *b);
+
 /* TRUE when any distortion coefficient is non-zero. */
 TP_API gboolean tp_camera_has_distortion (const TpCamera *cam);
 
