@@ -67,3 +67,21 @@ endforeach
 test('check-exports', python3,
   args : [files('check-exports.py'), meson.project_source_root()] + export_checked,
   suite : 'unit')
+
+# valgrind's memcheck (docs/TOOLS.md, "Soak and valgrind"): the test 'valgrind-pipeline' (suite
+# 'valgrind', in the default run: about 20 s) runs a short pipeline under it; the setup runs
+# other tests under it: `meson test -C build --setup valgrind --suite element`. Errors and
+# definite leaks fail; tests/valgrind.supp names the third-party one-time allocations. Not in
+# sanitizer builds: memcheck and ASan cannot share a process.
+valgrind = find_program('valgrind', required : false)
+if valgrind.found() and 'tagpose-render' in tools and get_option('b_sanitize') == 'none'
+  valgrind_args = ['--tool=memcheck', '--leak-check=full', '--errors-for-leak-kinds=definite',
+    '--error-exitcode=1', '--num-callers=40',
+    '--suppressions=' + meson.current_source_dir() / 'valgrind.supp']
+  add_test_setup('valgrind', exe_wrapper : [valgrind] + valgrind_args,
+    env : ['G_SLICE=always-malloc', 'G_DEBUG=gc-friendly'], timeout_multiplier : 10,
+    exclude_suites : ['valgrind'])
+  test('valgrind-pipeline', find_program('valgrind-pipeline.sh'),
+    args : [valgrind.full_path()] + valgrind_args, env : test_env, timeout : 1800,
+    depends : [gsttagpose, tools['tagpose-render']], suite : 'valgrind')
+endif

@@ -51,6 +51,9 @@ teardown (void **state)
 {
   Fixture *fx = *state;
 
+  /* Queued messages hold the element, and the element this bus: drop them. */
+  gst_element_set_bus (fx->h->element, NULL);
+  gst_bus_set_flushing (fx->bus, TRUE);
   gst_harness_teardown (fx->h);
   gst_object_unref (fx->bus);
   g_free (fx);

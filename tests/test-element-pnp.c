@@ -100,6 +100,8 @@ teardown (void **state)
   tp_lut_free (fx->lut);
   g_free (fx->lut_path);
   g_free (fx->camera_path);
+  /* Queued messages hold their elements, and the elements this bus: drop them. */
+  gst_bus_set_flushing (fx->bus, TRUE);
   gst_object_unref (fx->bus);
   g_free (fx);
   return 0;

@@ -184,6 +184,20 @@ fakecam_terminate (FakeCam *fc)
   return status;
 }
 
+/* Kills the camera (SIGKILL: no AcquisitionStop, no goodbye) and reaps it. */
+static void
+fakecam_kill (FakeCam *fc)
+{
+  int status = -1;
+
+  kill (fc->pid, SIGKILL);
+  close (fc->out_fd);
+  waitpid (fc->pid, &status, 0);
+  g_spawn_close_pid (fc->pid);
+  fc->pid = 0;
+  assert_true (WIFSIGNALED (status) && WTERMSIG (status) == SIGKILL);
+}
+
 /* Stops the camera and checks that it exits cleanly; returns its output (g_free). */
 static char *
 fakecam_stop (FakeCam *fc)
@@ -251,13 +265,13 @@ run_pipeline (GstElement *pipe, gint *done)
   gst_object_unref (bus);
 }
 
-/* The measuring pipeline on the fake camera, rows to @csv. */
+/* The measuring pipeline on the fake camera (aravissrc "src", posesink "sink"), rows to @csv. */
 static GstElement *
 measuring_pipeline (const char *caps, const char *src_props, const char *csv)
 {
   char *lut = tp_test_data_path ("h811.lut");
   char *camera = tp_test_data_path ("h811-camera.yml");
-  char *desc = g_strdup_printf ("aravissrc camera-name=" CAMERA_NAME " %s ! %s "
+  char *desc = g_strdup_printf ("aravissrc name=src camera-name=" CAMERA_NAME " %s ! %s "
       "! apriltagdetect quad-decimate=2 nthreads=2 "
       "! pnp tag-lut=\"%s\" camera=\"%s\" solver=sqpnp mode=joint ! madfuse "
       "! posesink name=sink frame-numbers=timestamp location=\"%s\"",
@@ -607,6 +621,143 @@ test_packet_loss (void **state)
   g_free (truth);
 }
 
+/* What test_camera_killed counts, from the streaming thread. */
+typedef struct {
+  guint kill_after;      /* rows */
+  GPid camera;
+  gint n_arrived;        /* buffers out of aravissrc */
+  gint n_rows;           /* rows posesink wrote (its pose signal) */
+  gint n_rows_at_kill;
+} KillState;
+
+static GstPadProbeReturn
+count_arrived (GstPad *pad, GstPadProbeInfo *info, gpointer data)
+{
+  KillState *ks = data;
+  g_atomic_int_inc (&ks->n_arrived);
+  return GST_PAD_PROBE_OK;
+}
+
+/* SIGKILLs the camera once @kill_after rows are written: the event, not a clock. */
+static void
+on_pose_kill (GstElement *sink, const GstStructure *s, gpointer data)
+{
+  KillState *ks = data;
+  gint n = g_atomic_int_add (&ks->n_rows, 1) + 1;
+
+  if (n == (gint) ks->kill_after) {
+    g_atomic_int_set (&ks->n_rows_at_kill, n);
+    kill (ks->camera, SIGKILL);
+  }
+}
+
+/* The camera process killed mid-stream: the pipeline ends by itself (no hang) with an error
+ * from aravissrc, which stops streaming when no frame comes within its frame timeout (2 s),
+ * and the pose file holds one whole row for every frame that came out of aravissrc, each a
+ * frame the camera sent. aravissrc 0.8.26 gives no message of its own: the error is
+ * GstBaseSrc's "Internal data stream error" (STREAM FAILED, "streaming stopped, reason error"),
+ * posted by the aravissrc element, and EOS follows it down to posesink, which writes out its
+ * rows. */
+static void
+test_camera_killed (void **state)
+{
+  enum { KILL_AFTER = 4 };
+  Fixture *f = *state;
+  char *truth, *truth_arg = truth_option (f, &truth);
+  char *csv = g_build_filename (f->dir, "poses.csv", NULL);
+  const char *args[] = { truth_arg, "--pose=" BASE_POSE, NULL };
+  /* Static: the callbacks may still run in the teardown after a failed assertion. */
+  static KillState ks;
+  gint64 deadline = g_get_monotonic_time () + HANG_GUARD_S * G_USEC_PER_SEC;
+  GstElement *src, *sink;
+  GstPad *src_pad;
+  GstBus *bus;
+  GstMessage *msg = NULL;
+  GError *error = NULL;
+  gchar *debug = NULL, *text = NULL, **lines;
+  const GstStructure *details = NULL;
+  gint flow = 0;
+  GArray *meas, *truth_rows;
+  guint n_lines = 0;
+
+  skip_without_netns ();
+  fakecam_start (&f->fc, args);
+  ks = (KillState) { .kill_after = KILL_AFTER, .camera = f->fc.pid };
+  f->pipe = measuring_pipeline ("video/x-raw,format=GRAY8,framerate=5/1", "packet-size=65000",
+      csv);
+  /* Looked up before playing: aravissrc holds its object lock while it waits for a frame. */
+  src = gst_bin_get_by_name (GST_BIN (f->pipe), "src");
+  sink = gst_bin_get_by_name (GST_BIN (f->pipe), "sink");
+  src_pad = gst_element_get_static_pad (src, "src");
+  gst_pad_add_probe (src_pad, GST_PAD_PROBE_TYPE_BUFFER, count_arrived, &ks, NULL);
+  g_signal_connect (sink, "pose", G_CALLBACK (on_pose_kill), &ks);
+  gst_object_unref (src_pad);
+  gst_object_unref (sink);
+
+  bus = gst_element_get_bus (f->pipe);
+  assert_int_not_equal (gst_element_set_state (f->pipe, GST_STATE_PLAYING),
+      GST_STATE_CHANGE_FAILURE);
+  while (msg == NULL) {
+    msg = gst_bus_timed_pop_filtered (bus, 100 * GST_MSECOND,
+        GST_MESSAGE_EOS | GST_MESSAGE_ERROR);
+    if (msg == NULL && g_get_monotonic_time () > deadline)
+      fail_msg ("pipeline hung: no error or EOS %d s after the camera was killed at row %d",
+          HANG_GUARD_S, g_atomic_int_get (&ks.n_rows_at_kill));
+  }
+  gst_object_unref (bus);
+  if (GST_MESSAGE_TYPE (msg) != GST_MESSAGE_ERROR)
+    fail_msg ("the pipeline ended with %s, not an error, after the camera was killed",
+        GST_MESSAGE_TYPE_NAME (msg));
+  assert_int_equal (g_atomic_int_get (&ks.n_rows_at_kill), KILL_AFTER);
+  gst_message_parse_error (msg, &error, &debug);
+  gst_message_parse_error_details (msg, &details);
+  print_message ("camera killed at row %d; error from %s: %s (%s)\n", KILL_AFTER,
+      GST_OBJECT_NAME (GST_MESSAGE_SRC (msg)), error->message, debug);
+  assert_ptr_equal (GST_MESSAGE_SRC (msg), src);
+  assert_true (g_error_matches (error, GST_STREAM_ERROR, GST_STREAM_ERROR_FAILED));
+  assert_non_null (strstr (debug, "streaming stopped"));
+  assert_true (details != NULL && gst_structure_get_int (details, "flow-return", &flow));
+  assert_int_equal (flow, GST_FLOW_ERROR);
+  gst_message_unref (msg);
+  g_clear_error (&error);
+  g_free (debug);
+  gst_object_unref (src);
+  /* aravissrc's stop() writes AcquisitionStop to the dead camera and waits out its retries. */
+  stop_pipeline (f);
+  fakecam_kill (&f->fc);
+
+  /* One whole row per frame that came out of aravissrc, each a frame the camera sent, in
+   * order. */
+  assert_true (g_file_get_contents (csv, &text, NULL, NULL));
+  assert_true (text[0] != '\0' && g_str_has_suffix (text, "\n"));
+  lines = g_strsplit (text, "\n", -1);
+  n_lines = g_strv_length (lines) - 1;   /* the empty string after the last newline */
+  g_strfreev (lines);
+  g_free (text);
+  meas = load_rows (csv);
+  truth_rows = load_rows (truth);
+  print_message ("%d frames out of aravissrc, %u rows, %u frames sent by the camera\n",
+      g_atomic_int_get (&ks.n_arrived), meas->len, truth_rows->len);
+  assert_true (meas->len >= KILL_AFTER);
+  assert_int_equal (meas->len, g_atomic_int_get (&ks.n_arrived));
+  assert_int_equal (meas->len, g_atomic_int_get (&ks.n_rows));
+  assert_int_equal (n_lines, meas->len + 1);   /* and the header */
+  /* Whole rows with a pose (the accuracy is test_packet_loss's). */
+  for (guint i = 0; i < meas->len; i++) {
+    const TpPoseRow *m = &g_array_index (meas, TpPoseRow, i);
+    assert_non_null (find_frame (truth_rows, m->frame));
+    assert_true (m->valid && m->tags_used > 0);
+    if (i > 0)
+      assert_true (m->frame > g_array_index (meas, TpPoseRow, i - 1).frame);
+  }
+
+  g_array_unref (meas);
+  g_array_unref (truth_rows);
+  g_free (truth_arg);
+  g_free (csv);
+  g_free (truth);
+}
+
 static void
 on_handoff (GstElement *sink, GstBuffer *buffer, GstPad *pad, gpointer data)
 {
@@ -895,6 +1046,7 @@ main (void)
     cmocka_unit_test (test_refuses_other_interfaces),
     cmocka_unit_test_setup_teardown (test_pipeline_accuracy, setup, teardown),
     cmocka_unit_test_setup_teardown (test_packet_loss, setup, teardown),
+    cmocka_unit_test_setup_teardown (test_camera_killed, setup, teardown),
     cmocka_unit_test_setup_teardown (test_region_exposure_gain, setup, teardown),
     cmocka_unit_test_setup_teardown (test_software_trigger, setup, teardown),
   };
