@@ -15,6 +15,7 @@
        0x138 frame period                                          µs
        0x300 TriggerMode, 0x304 TriggerSource, 0x30c TriggerSoftware
        0x400 TagposeFramesSent (frames sent this acquisition, read-only)
+       0x404 Gamma                                                 0.001
      Only what the simulation honours is described: Mono8, no binning, no auto features, a
      software trigger only. -->
 <RegisterDescription
@@ -428,7 +429,32 @@
 
 	<Category Name="AnalogControl" NameSpace="Standard">
 		<pFeature>Gain</pFeature>
+		<pFeature>Gamma</pFeature>
 	</Category>
+
+	<!-- The encoding exponent: out = 255·(linear/255)^Gamma (SFNC's Gamma). -->
+	<Float Name="Gamma" NameSpace="Standard">
+		<ToolTip>Gamma correction of the pixel intensity: out = 255·(linear/255)^Gamma.</ToolTip>
+		<pValue>GammaConverter</pValue>
+		<Min>0.1</Min>
+		<Max>4</Max>
+	</Float>
+
+	<Converter Name="GammaConverter" NameSpace="Custom">
+		<FormulaTo>FROM * 1000 + 0.5</FormulaTo>
+		<FormulaFrom>TO / 1000</FormulaFrom>
+		<pValue>GammaReg</pValue>
+		<Slope>Increasing</Slope>
+	</Converter>
+
+	<IntReg Name="GammaReg" NameSpace="Custom">
+		<Address>0x404</Address>
+		<Length>4</Length>
+		<AccessMode>RW</AccessMode>
+		<pPort>Device</pPort>
+		<Sign>Unsigned</Sign>
+		<Endianess>BigEndian</Endianess>
+	</IntReg>
 
 	<Float Name="Gain" NameSpace="Standard">
 		<ToolTip>Analog gain, dB.</ToolTip>

@@ -837,8 +837,9 @@ grabbed_clear (Grabbed *g)
   g_mutex_clear (&g->lock);
 }
 
-/* Width, Height, OffsetX, OffsetY, ExposureTime and Gain as aravissrc sets them: the frame is
- * tp_render's image of the region, with brightness ExposureTime / 10000 µs · 10^(Gain / 20). */
+/* Width, Height, OffsetX, OffsetY, ExposureTime, Gain and Gamma as aravissrc sets them: the
+ * frame is tp_render's image of the region, with brightness ExposureTime / 10000 µs ·
+ * 10^(Gain / 20) and the encoding exponent Gamma. */
 static void
 test_region_exposure_gain (void **state)
 {
@@ -860,7 +861,7 @@ test_region_exposure_gain (void **state)
 
   skip_without_netns ();
   fakecam_start (&f->fc, args);
-  start_grabbing (f, "offset-x=1000 offset-y=700 exposure=5000 gain=3",
+  start_grabbing (f, "offset-x=1000 offset-y=700 exposure=5000 gain=3 features=Gamma=0.45",
       "video/x-raw,format=GRAY8,width=640,height=480");
   assert_true (wait_frames (g, 2));
   stop_pipeline (f);
@@ -880,6 +881,7 @@ test_region_exposure_gain (void **state)
   cam.K[5] -= OY;
   tp_render_params_init (&params);
   params.exposure = 5000 / 10000.0 * pow (10.0, 300 / 2000.0);
+  params.gamma = 0.45;
   expected = g_malloc (W * H);
   assert_true (tp_render (lut, &cam, &pose, &params, expected, W, &error));
   assert_memory_equal (got, expected, W * H);

@@ -46,6 +46,7 @@
 #define REG_GAIN_CENTI_DB ARV_FAKE_CAMERA_REGISTER_GAIN_RAW
 #define REG_FRAME_PERIOD_US ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US
 #define REG_FRAMES_SENT 0x400         /* TagposeFramesSent in data/tagpose-fakecam.xml */
+#define REG_GAMMA_MILLI 0x404         /* Gamma × 1000 */
 
 #define GIGE_MAX_BLOCK_ID 65535       /* 16-bit block ids, 0 is invalid */
 
@@ -54,6 +55,7 @@ static char *opt_interface = NULL, *opt_serial = NULL;
 static char *opt_pose = NULL, *opt_poses = NULL, *opt_staircase = NULL, *opt_sine = NULL;
 static double opt_frame_rate = 10.0, opt_reference_exposure = 10000.0, opt_lost_ratio = 0.0;
 static double opt_noise, opt_blur, opt_white, opt_black, opt_background;
+static double opt_gamma, opt_vignetting, opt_glare, opt_glare_sigma, opt_full_well;
 static int opt_supersample, opt_threads = 2, opt_render_ahead = -1, opt_cache_mb = 1024;
 static gint64 opt_seed = 0;
 static gboolean opt_quiet = FALSE;
@@ -99,6 +101,18 @@ static GOptionEntry entries[] = {
     "Frame i of an acquisition uses noise seed SEED + i (default 0)", "SEED" },
   { "blur", 0, 0, G_OPTION_ARG_DOUBLE, &opt_blur,
     "Gaussian defocus blur sigma, px (default 0.8)", "PX" },
+  { "gamma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_gamma,
+    "Gamma at start, the encoding exponent out = 255*(linear/255)^GAMMA (GenICam Gamma, "
+    "0.1 .. 4; default 1)", "GAMMA" },
+  { "vignetting", 0, 0, G_OPTION_ARG_DOUBLE, &opt_vignetting,
+    "Fall-off of the light at the sensor's corners, 0..1 (default 0)", "V" },
+  { "glare", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare,
+    "Share of the light spread by veiling glare, 0..1 (default 0)", "SHARE" },
+  { "glare-sigma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare_sigma,
+    "Width of the glare's Gaussian, px (default 50)", "PX" },
+  { "full-well", 0, 0, G_OPTION_ARG_DOUBLE, &opt_full_well,
+    "Linear level at which the sensor saturates, DN; 0 = only the 8 bits clip (default 0)",
+    "DN" },
   { "white", 0, 0, G_OPTION_ARG_DOUBLE, &opt_white,
     "Level of white at the reference exposure, DN (default 220)", "DN" },
   { "black", 0, 0, G_OPTION_ARG_DOUBLE, &opt_black,
@@ -124,6 +138,7 @@ typedef struct {
   int width, height;   /* region of interest, px */
   int offset_x, offset_y;
   double brightness;   /* TpRenderParams.exposure */
+  double gamma;        /* TpRenderParams.gamma */
 } FrameKey;
 
 typedef struct {
@@ -186,6 +201,7 @@ frame_key_hash (gconstpointer p)
   h = h * 31 + (guint) k->height;
   h = h * 31 + (guint) k->offset_x;
   h = h * 31 + (guint) k->offset_y;
+  h = h * 31 + g_double_hash (&k->gamma);
   return h * 31 + g_double_hash (&k->brightness);
 }
 
@@ -195,7 +211,7 @@ frame_key_equal (gconstpointer pa, gconstpointer pb)
   const FrameKey *a = pa, *b = pb;
   return a->unit == b->unit && a->width == b->width && a->height == b->height
       && a->offset_x == b->offset_x && a->offset_y == b->offset_y
-      && a->brightness == b->brightness;
+      && a->brightness == b->brightness && a->gamma == b->gamma;
 }
 
 static void
@@ -250,6 +266,7 @@ render_worker (gpointer data, gpointer user_data)
   roi_camera (&fc->cam, &f->key, &cam);
   pose = unit_pose (fc, f->key.unit, &params.seed);
   params.exposure = f->key.brightness;
+  params.gamma = f->key.gamma;
   pixels = g_malloc (frame_bytes (&f->key));
   if (!tp_render (fc->lut, &cam, pose, &params, pixels, cam.width, &error)) {
     g_printerr ("tagpose-fakecam: cannot render frame: %s\n", error->message);
@@ -463,6 +480,7 @@ fill_frame (ArvBuffer *buffer, void *data, guint32 exposure_time_us, guint32 gai
   key.offset_x = arv_buffer_get_image_x (buffer);
   key.offset_y = arv_buffer_get_image_y (buffer);
   key.brightness = brightness (exposure_time_us, gain);
+  key.gamma = CLAMP (read_register (fc, REG_GAMMA_MILLI), 100, 4000) / 1000.0;
 
   g_mutex_lock (&fc->lock);
   if (pixel_format == ARV_PIXEL_FORMAT_MONO_8)
@@ -570,6 +588,17 @@ check_options (GError **error)
     return tp_tool_bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
   if (!(opt_blur >= 0.0 && isfinite (opt_blur)))
     return tp_tool_bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
+  if (!(opt_gamma >= 0.1 && opt_gamma <= 4.0))
+    return tp_tool_bad_option (error, "--gamma", "must be in 0.1 .. 4 (got %g)", opt_gamma);
+  if (!(opt_vignetting >= 0.0 && opt_vignetting <= 1.0))
+    return tp_tool_bad_option (error, "--vignetting", "must be in 0..1 (got %g)", opt_vignetting);
+  if (!(opt_glare >= 0.0 && opt_glare <= 1.0))
+    return tp_tool_bad_option (error, "--glare", "must be in 0..1 (got %g)", opt_glare);
+  if (!(opt_glare_sigma > 0.0 && opt_glare_sigma <= 1000.0))
+    return tp_tool_bad_option (error, "--glare-sigma", "must be in (0, 1000] px (got %g)",
+        opt_glare_sigma);
+  if (!(opt_full_well >= 0.0 && isfinite (opt_full_well)))
+    return tp_tool_bad_option (error, "--full-well", "must be >= 0 (got %g)", opt_full_well);
   if (opt_supersample < 1)
     return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (opt_threads < 1 || opt_threads > 64)
@@ -621,6 +650,11 @@ default_render_options (void)
   opt_white = p.white;
   opt_black = p.black;
   opt_background = p.background;
+  opt_gamma = p.gamma;
+  opt_vignetting = p.vignetting;
+  opt_glare = p.glare;
+  opt_glare_sigma = p.glare_sigma_px;
+  opt_full_well = p.full_well;
   opt_supersample = p.supersample;
 }
 
@@ -658,6 +692,7 @@ init_registers (FakeCam *fc)
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_EXPOSURE_TIME_US,
       (guint32) lround (opt_reference_exposure));
   arv_fake_camera_write_register (c, REG_GAIN_CENTI_DB, 0);
+  arv_fake_camera_write_register (c, REG_GAMMA_MILLI, (guint32) lround (1000 * opt_gamma));
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_TRIGGER_MODE, 0);
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOURCE, 1);
 }
@@ -670,6 +705,7 @@ prerender (FakeCam *fc)
   FrameKey key = {
     .unit = 0, .width = fc->cam.width, .height = fc->cam.height,
     .brightness = brightness ((guint32) lround (opt_reference_exposure), 0),
+    .gamma = lround (1000 * opt_gamma) / 1000.0,
   };
   GHashTableIter iter;
   CachedFrame *f;
@@ -810,6 +846,10 @@ main (int argc, char **argv)
   fc.params.white = opt_white;
   fc.params.black = opt_black;
   fc.params.background = opt_background;
+  fc.params.vignetting = opt_vignetting;
+  fc.params.glare = opt_glare;
+  fc.params.glare_sigma_px = opt_glare_sigma;
+  fc.params.full_well = opt_full_well;
   fc.params.supersample = opt_supersample;
   fc.frame_noise = opt_noise > 0.0;
   fc.lookahead = opt_render_ahead >= 0 ? (guint) opt_render_ahead : 2 * (guint) opt_threads;
