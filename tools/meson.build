@@ -19,7 +19,9 @@ tool_enabled = {
 tools = {}
 foreach t, extra : tool_deps
   if tool_enabled.get(t, true)
-    exe = executable(t, [t + '.c', 'tagpose-tool.c'],
+    # The imaging options of the two tools that render (tagpose-tool-imaging.h).
+    imaging = t in ['tagpose-render', 'tagpose-fakecam'] ? ['tagpose-tool-imaging.c'] : []
+    exe = executable(t, [t + '.c', 'tagpose-tool.c'] + imaging,
       dependencies : [tagpose_dep, gobject_dep, gst_dep, apriltag_dep] + extra,
       install : true)
     if not is_disabler(exe)

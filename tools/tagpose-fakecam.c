@@ -30,6 +30,7 @@
 #include <tagpose/tp-trajectory.h>
 
 #include "tagpose-tool.h"
+#include "tagpose-tool-imaging.h"
 
 /* The home pose: the array centred on the optical axis of the paper's camera at its home
  * distance (tp-h811.h), unrotated. */
@@ -55,7 +56,7 @@ static char *opt_interface = NULL, *opt_serial = NULL;
 static char *opt_pose = NULL, *opt_poses = NULL, *opt_staircase = NULL, *opt_sine = NULL;
 static double opt_frame_rate = 10.0, opt_reference_exposure = 10000.0, opt_lost_ratio = 0.0;
 static double opt_noise, opt_blur, opt_white, opt_black, opt_background;
-static double opt_gamma, opt_vignetting, opt_glare, opt_glare_sigma, opt_full_well;
+static TpToolImaging opt_imaging;
 static int opt_supersample, opt_threads = 2, opt_render_ahead = -1, opt_cache_mb = 1024;
 static gint64 opt_seed = 0;
 static gboolean opt_quiet = FALSE;
@@ -101,18 +102,6 @@ static GOptionEntry entries[] = {
     "Frame i of an acquisition uses noise seed SEED + i (default 0)", "SEED" },
   { "blur", 0, 0, G_OPTION_ARG_DOUBLE, &opt_blur,
     "Gaussian defocus blur sigma, px (default 0.8)", "PX" },
-  { "gamma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_gamma,
-    "Gamma at start, the encoding exponent out = 255*(linear/255)^GAMMA (GenICam Gamma, "
-    "0.1 .. 4; default 1)", "GAMMA" },
-  { "vignetting", 0, 0, G_OPTION_ARG_DOUBLE, &opt_vignetting,
-    "Fall-off of the light at the sensor's corners, 0..1 (default 0)", "V" },
-  { "glare", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare,
-    "Share of the light spread by veiling glare, 0..1 (default 0)", "SHARE" },
-  { "glare-sigma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare_sigma,
-    "Width of the glare's Gaussian, px (default 50)", "PX" },
-  { "full-well", 0, 0, G_OPTION_ARG_DOUBLE, &opt_full_well,
-    "Linear level at which the sensor saturates, DN; 0 = only the 8 bits clip (default 0)",
-    "DN" },
   { "white", 0, 0, G_OPTION_ARG_DOUBLE, &opt_white,
     "Level of white at the reference exposure, DN (default 220)", "DN" },
   { "black", 0, 0, G_OPTION_ARG_DOUBLE, &opt_black,
@@ -588,17 +577,8 @@ check_options (GError **error)
     return tp_tool_bad_option (error, "--noise", "must be >= 0 (got %g)", opt_noise);
   if (!(opt_blur >= 0.0 && isfinite (opt_blur)))
     return tp_tool_bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
-  if (!(opt_gamma >= 0.1 && opt_gamma <= 4.0))
-    return tp_tool_bad_option (error, "--gamma", "must be in 0.1 .. 4 (got %g)", opt_gamma);
-  if (!(opt_vignetting >= 0.0 && opt_vignetting <= 1.0))
-    return tp_tool_bad_option (error, "--vignetting", "must be in 0..1 (got %g)", opt_vignetting);
-  if (!(opt_glare >= 0.0 && opt_glare <= 1.0))
-    return tp_tool_bad_option (error, "--glare", "must be in 0..1 (got %g)", opt_glare);
-  if (!(opt_glare_sigma > 0.0 && opt_glare_sigma <= 1000.0))
-    return tp_tool_bad_option (error, "--glare-sigma", "must be in (0, 1000] px (got %g)",
-        opt_glare_sigma);
-  if (!(opt_full_well >= 0.0 && isfinite (opt_full_well)))
-    return tp_tool_bad_option (error, "--full-well", "must be >= 0 (got %g)", opt_full_well);
+  if (!tp_tool_imaging_check (&opt_imaging, 0.1, 4.0, error))
+    return FALSE;
   if (opt_supersample < 1)
     return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (opt_threads < 1 || opt_threads > 64)
@@ -650,11 +630,6 @@ default_render_options (void)
   opt_white = p.white;
   opt_black = p.black;
   opt_background = p.background;
-  opt_gamma = p.gamma;
-  opt_vignetting = p.vignetting;
-  opt_glare = p.glare;
-  opt_glare_sigma = p.glare_sigma_px;
-  opt_full_well = p.full_well;
   opt_supersample = p.supersample;
 }
 
@@ -692,7 +667,7 @@ init_registers (FakeCam *fc)
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_EXPOSURE_TIME_US,
       (guint32) lround (opt_reference_exposure));
   arv_fake_camera_write_register (c, REG_GAIN_CENTI_DB, 0);
-  arv_fake_camera_write_register (c, REG_GAMMA_MILLI, (guint32) lround (1000 * opt_gamma));
+  arv_fake_camera_write_register (c, REG_GAMMA_MILLI, (guint32) lround (1000 * opt_imaging.gamma));
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_TRIGGER_MODE, 0);
   arv_fake_camera_write_register (c, ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOURCE, 1);
 }
@@ -705,7 +680,7 @@ prerender (FakeCam *fc)
   FrameKey key = {
     .unit = 0, .width = fc->cam.width, .height = fc->cam.height,
     .brightness = brightness ((guint32) lround (opt_reference_exposure), 0),
-    .gamma = lround (1000 * opt_gamma) / 1000.0,
+    .gamma = lround (1000 * opt_imaging.gamma) / 1000.0,
   };
   GHashTableIter iter;
   CachedFrame *f;
@@ -787,6 +762,7 @@ int
 main (int argc, char **argv)
 {
   GError *error = NULL;
+  GOptionEntry *imaging_entries;
   GOptionContext *ctx = g_option_context_new (NULL);
   FakeCam fc = { 0 };
   int status = 2;
@@ -796,6 +772,8 @@ main (int argc, char **argv)
       "along a trajectory, for aravissrc. Run it in a private network namespace holding\n"
       "only lo (docs/CAMERA.md).");
   g_option_context_add_main_entries (ctx, entries, NULL);
+  imaging_entries = tp_tool_imaging_entries (&opt_imaging, "Gamma at start, the encoding exponent out = 255*(linear/255)^GAMMA (GenICam Gamma, 0.1 .. 4; default 1)");
+  g_option_context_add_main_entries (ctx, imaging_entries, NULL);
   default_render_options ();
   if (g_option_context_parse (ctx, &argc, &argv, &error) && argc == 1) {
     /* Defaults after parsing: GOption would not free an initial value it replaces. */
@@ -846,10 +824,7 @@ main (int argc, char **argv)
   fc.params.white = opt_white;
   fc.params.black = opt_black;
   fc.params.background = opt_background;
-  fc.params.vignetting = opt_vignetting;
-  fc.params.glare = opt_glare;
-  fc.params.glare_sigma_px = opt_glare_sigma;
-  fc.params.full_well = opt_full_well;
+  tp_tool_imaging_apply (&opt_imaging, &fc.params);
   fc.params.supersample = opt_supersample;
   fc.frame_noise = opt_noise > 0.0;
   fc.lookahead = opt_render_ahead >= 0 ? (guint) opt_render_ahead : 2 * (guint) opt_threads;
@@ -878,6 +853,7 @@ out:
   if (fc.lut != NULL)
     tp_lut_free (fc.lut);
   g_option_context_free (ctx);
+  g_free (imaging_entries);
   g_free (opt_lut);
   g_free (opt_camera);
   g_free (opt_xml);

@@ -22,6 +22,7 @@
 #include <tagpose/tp-trajectory.h>
 
 #include "tagpose-tool.h"
+#include "tagpose-tool-imaging.h"
 
 /* The home pose: the array centred on the optical axis of the paper's camera at its home
  * distance (tp-h811.h), unrotated. */
@@ -35,7 +36,7 @@ static double opt_random_xy = 5.0, opt_random_z = 2.0, opt_random_rxy = 5.0,
     opt_random_rz = 20.0;
 /* Rendering options; main() starts them at tp_render_params_init's defaults. */
 static double opt_noise, opt_blur, opt_exposure, opt_white, opt_black, opt_background;
-static double opt_vignetting, opt_glare, opt_glare_sigma, opt_full_well, opt_gamma;
+static TpToolImaging opt_imaging;
 static int opt_supersample;
 static double opt_fps = 10.0;
 static gboolean opt_quiet = FALSE;
@@ -84,17 +85,6 @@ static GOptionEntry entries[] = {
     "Level of black at exposure 1, DN (default 25)", "DN" },
   { "background", 0, 0, G_OPTION_ARG_DOUBLE, &opt_background,
     "Level beyond the array's plate at exposure 1, DN (default 200)", "DN" },
-  { "vignetting", 0, 0, G_OPTION_ARG_DOUBLE, &opt_vignetting,
-    "Fall-off of the light at the image corners, 0..1: 1 - V*(r/r_corner)^2 (default 0)", "V" },
-  { "glare", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare,
-    "Share of the light spread by veiling glare, 0..1 (default 0)", "SHARE" },
-  { "glare-sigma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_glare_sigma,
-    "Width of the glare's Gaussian, px (default 50)", "PX" },
-  { "full-well", 0, 0, G_OPTION_ARG_DOUBLE, &opt_full_well,
-    "Linear level at which the sensor saturates, DN; 0 = only the 8 bits clip (default 0)",
-    "DN" },
-  { "gamma", 0, 0, G_OPTION_ARG_DOUBLE, &opt_gamma,
-    "Encoding exponent, out = 255*(linear/255)^GAMMA (default 1; many cameras 0.45)", "GAMMA" },
   { "supersample", 0, 0, G_OPTION_ARG_INT, &opt_supersample,
     "Rays per axis in pixels where several surfaces meet (default 16)", "N" },
   { "fps", 0, 0, G_OPTION_ARG_DOUBLE, &opt_fps,
@@ -126,17 +116,8 @@ check_options (GError **error)
     return tp_tool_bad_option (error, "--blur", "must be >= 0 (got %g)", opt_blur);
   if (!(opt_exposure >= 0.0))
     return tp_tool_bad_option (error, "--exposure", "must be >= 0 (got %g)", opt_exposure);
-  if (!(opt_vignetting >= 0.0 && opt_vignetting <= 1.0))
-    return tp_tool_bad_option (error, "--vignetting", "must be in 0..1 (got %g)", opt_vignetting);
-  if (!(opt_glare >= 0.0 && opt_glare <= 1.0))
-    return tp_tool_bad_option (error, "--glare", "must be in 0..1 (got %g)", opt_glare);
-  if (!(opt_glare_sigma > 0.0 && opt_glare_sigma <= 1000.0))
-    return tp_tool_bad_option (error, "--glare-sigma", "must be in (0, 1000] px (got %g)",
-        opt_glare_sigma);
-  if (!(opt_full_well >= 0.0 && isfinite (opt_full_well)))
-    return tp_tool_bad_option (error, "--full-well", "must be >= 0 (got %g)", opt_full_well);
-  if (!(opt_gamma > 0.0 && opt_gamma <= 10.0))
-    return tp_tool_bad_option (error, "--gamma", "must be in (0, 10] (got %g)", opt_gamma);
+  if (!tp_tool_imaging_check (&opt_imaging, 0.0, 10.0, error))
+    return FALSE;
   if (opt_supersample < 1)
     return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
   if (!(opt_fps > 0.0 && isfinite (opt_fps)))
@@ -196,11 +177,6 @@ default_render_options (void)
   opt_black = p.black;
   opt_background = p.background;
   opt_supersample = p.supersample;
-  opt_vignetting = p.vignetting;
-  opt_glare = p.glare;
-  opt_glare_sigma = p.glare_sigma_px;
-  opt_full_well = p.full_well;
-  opt_gamma = p.gamma;
 }
 
 static void
@@ -214,11 +190,7 @@ render_params (TpRenderParams *p)
   p->supersample = opt_supersample;
   p->exposure = opt_exposure;
   p->noise_sigma = opt_noise;
-  p->vignetting = opt_vignetting;
-  p->glare = opt_glare;
-  p->glare_sigma_px = opt_glare_sigma;
-  p->full_well = opt_full_well;
-  p->gamma = opt_gamma;
+  tp_tool_imaging_apply (&opt_imaging, p);
 }
 
 /* Renders every pose into opt_out_dir and writes truth.csv. */
@@ -267,6 +239,7 @@ int
 main (int argc, char **argv)
 {
   GError *error = NULL;
+  GOptionEntry *imaging_entries;
   GOptionContext *ctx = g_option_context_new ("--out-dir DIR");
   TpLut *lut = NULL;
   TpCamera cam;
@@ -277,6 +250,8 @@ main (int argc, char **argv)
       "Renders synthetic frames of a tag array at known poses, with the ground truth in\n"
       "posesink's CSV format (DIR/truth.csv, lengths in the LUT's unit).");
   g_option_context_add_main_entries (ctx, entries, NULL);
+  imaging_entries = tp_tool_imaging_entries (&opt_imaging, "Encoding exponent, out = 255*(linear/255)^GAMMA (default 1; many cameras 0.45)");
+  g_option_context_add_main_entries (ctx, imaging_entries, NULL);
   default_render_options ();
   if (!g_option_context_parse (ctx, &argc, &argv, &error) || !check_options (&error)
       || argc != 1) {
@@ -318,6 +293,7 @@ out:
   if (lut != NULL)
     tp_lut_free (lut);
   g_option_context_free (ctx);
+  g_free (imaging_entries);
   g_free (opt_lut);
   g_free (opt_camera);
   g_free (opt_out_dir);
