@@ -716,8 +716,9 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           (gfloat) TP_DETECT_MAX_QUAD_DECIMATE,
           defaults.quad_decimate, flags));
   g_object_class_install_property (gobject_class, PROP_NTHREADS,
-      g_param_spec_int ("nthreads", "Threads", "Detector worker threads",
-          1, MAX_NTHREADS, defaults.nthreads, flags));
+      g_param_spec_int ("nthreads", "Threads",
+          "Threads of the quad search and of the per-tag corner fits, 0 = one per core",
+          0, MAX_NTHREADS, defaults.nthreads, flags));
   g_object_class_install_property (gobject_class, PROP_QUAD_SIGMA,
       g_param_spec_float ("quad-sigma", "Quad sigma",
           "Gaussian blur (px) of the image used for the quad search; 0 = none, "

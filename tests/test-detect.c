@@ -85,7 +85,7 @@ direct_detect (const TpDetectorParams *p, const guint8 *img, apriltag_detector_t
   apriltag_detector_add_family_bits (td, fam, p->max_hamming);
   td->quad_decimate = p->quad_decimate;
   td->quad_sigma = p->quad_sigma;
-  td->nthreads = p->nthreads;
+  td->nthreads = tp_detector_threads (p);
   td->refine_edges = p->refine_edges;
   td->decode_sharpening = p->decode_sharpening;
   zarray_t *found = apriltag_detector_detect (td, &im);
@@ -479,13 +479,52 @@ test_family_switch (void **state)
 
 /* ---- settings and bad input -------------------------------------------------------------- */
 
+/* The corner fits run on several threads: the same detections, bit for bit, as on one. */
+static void
+test_threads_same_result (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *one = new_detections (), *many = new_detections ();
+  GError *error = NULL;
+  TpDetectorParams p;
+  TpDetector *det;
+
+  render_tags ("tag36h11", 2, 0, img, IMG_W);
+  for (int k = 0; k < 2; k++) {
+    tp_detector_params_init (&p);
+    p.quad_decimate = 1;
+    p.nthreads = k == 0 ? 1 : 4;
+    det = tp_detector_new (&p, &error);
+    g_assert_no_error (error);
+    assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, k == 0 ? one : many, NULL,
+            &error));
+    tp_detector_free (det);
+  }
+  assert_int_equal (one->len, 2);
+  assert_int_equal (many->len, one->len);
+  for (guint i = 0; i < one->len; i++) {
+    const TpDetection *a = &g_array_index (one, TpDetection, i), *b = NULL;
+    for (guint j = 0; j < many->len; j++)
+      if (g_array_index (many, TpDetection, j).id == a->id)
+        b = &g_array_index (many, TpDetection, j);
+    assert_non_null (b);
+    assert_true (a->refined && b->refined);
+    assert_memory_equal (a->corners, b->corners, sizeof a->corners);
+    assert_true (a->bloom_px == b->bloom_px);
+  }
+  g_array_unref (one);
+  g_array_unref (many);
+  g_free (img);
+}
+
 static void
 test_params_init (void **state)
 {
   TpDetectorParams p;
   tp_detector_params_init (&p);
   assert_string_equal (p.family, "tag36h11");
-  assert_true (p.quad_decimate == 2 && p.nthreads == 1 && p.quad_sigma == 0);
+  assert_true (p.quad_decimate == 2 && p.nthreads == 0 && p.quad_sigma == 0);
+  assert_int_equal (tp_detector_threads (&p), (int) g_get_num_processors ());
   assert_true (p.refine_edges && p.decode_sharpening == 0.25 && p.max_hamming == 2);
   assert_true (p.min_margin == 0 && p.border_px == 4);
 }
@@ -499,7 +538,8 @@ test_bad_params (void **state)
     int field;
     double value;
   } bad[] = {
-    { 0, 0.5 }, { 0, 2.5 }, { 0, 1.3 }, { 0, 257 }, { 0, 1e9 }, { 0, INFINITY }, { 1, 0 },
+    { 0, 0.5 }, { 0, 2.5 }, { 0, 1.3 }, { 0, 257 }, { 0, 1e9 }, { 0, INFINITY }, { 1, -1 },
+    { 1, 257 },
     { 2, NAN }, { 3, -0.1 }, { 4, 4 }, { 4, -1 }, { 5, NAN }, { 6, -1 }, { 6, INFINITY },
   };
 
@@ -640,6 +680,7 @@ main (void)
     cmocka_unit_test (test_min_margin),
     cmocka_unit_test (test_all_families),
     cmocka_unit_test (test_family_switch),
+    cmocka_unit_test (test_threads_same_result),
     cmocka_unit_test (test_params_init),
     cmocka_unit_test (test_bad_params),
     cmocka_unit_test (test_bad_image),

@@ -354,7 +354,9 @@ test_property_defaults_and_ranges (void **state)
   assert_string_equal (family_str, "tag36h11");
   g_free (family_str);
   assert_true (quad_decimate == 2.0f);
-  assert_int_equal (nthreads, 1);
+  assert_int_equal (nthreads, 0);   /* one thread per core */
+  assert_int_equal (G_PARAM_SPEC_INT (g_object_class_find_property (G_OBJECT_GET_CLASS (e),
+              "nthreads"))->minimum, 0);
   assert_true (quad_sigma == 0.0f);
   assert_true (refine);
   assert_double_near (sharpening, 0.25, 0);

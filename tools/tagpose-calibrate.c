@@ -83,7 +83,7 @@ static GOptionEntry entries[] = {
   { "quad-decimate", 0, 0, G_OPTION_ARG_DOUBLE, &opt_quad_decimate,
     "Detector decimation of the quad search (default 2)", "QD" },
   { "nthreads", 0, 0, G_OPTION_ARG_INT, &opt_nthreads,
-    "Detector threads (default 1)", "N" },
+    "Detector threads (quad search and corner fits), 0 = one per core (default 0)", "N" },
   { "border", 0, 0, G_OPTION_ARG_DOUBLE, &opt_border,
     "Drop tags with a corner closer than this to the image edge, px (default 4)", "PX" },
   { "quiet", 'q', 0, G_OPTION_ARG_NONE, &opt_quiet,
@@ -154,8 +154,9 @@ make_options (int n_images, TpCalibOptions *o, TpDetectorParams *dp, GError **er
 
   if (!(opt_quad_decimate >= 1))
     return tp_tool_bad_option (error, "--quad-decimate", "must be >= 1 (got %g)", opt_quad_decimate);
-  if (opt_nthreads < 1)
-    return tp_tool_bad_option (error, "--nthreads", "must be >= 1 (got %d)", opt_nthreads);
+  if (opt_nthreads < 0 || opt_nthreads > TP_DETECT_MAX_THREADS)
+    return tp_tool_bad_option (error, "--nthreads", "must be in 0 (all cores) .. %d (got %d)",
+        TP_DETECT_MAX_THREADS, opt_nthreads);
   if (!(opt_border >= 0))
     return tp_tool_bad_option (error, "--border", "must be >= 0 (got %g)", opt_border);
   dp->quad_decimate = opt_quad_decimate;

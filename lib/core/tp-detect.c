@@ -29,12 +29,18 @@ struct _TpDetector {
   gsize scratch_size;
 };
 
+int
+tp_detector_threads (const TpDetectorParams *p)
+{
+  return p->nthreads > 0 ? p->nthreads : MIN ((int) g_get_num_processors (), TP_DETECT_MAX_THREADS);
+}
+
 void
 tp_detector_params_init (TpDetectorParams *p)
 {
   p->family = "tag36h11";
   p->quad_decimate = 2.0;
-  p->nthreads = 1;
+  p->nthreads = 0;
   p->quad_sigma = 0.0;
   p->refine_edges = TRUE;
   p->decode_sharpening = 0.25;
@@ -92,9 +98,9 @@ check_params (const TpDetectorParams *p, const TpFamily **entry, GError **error)
         p->quad_decimate);
     return FALSE;
   }
-  if (p->nthreads < 1) {
+  if (p->nthreads < 0 || p->nthreads > TP_DETECT_MAX_THREADS) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "nthreads: %d is not >= 1", p->nthreads);
+        "nthreads: %d is not in 0 (all cores) .. %d", p->nthreads, TP_DETECT_MAX_THREADS);
     return FALSE;
   }
   if (!isfinite (p->quad_sigma)) {
@@ -161,7 +167,7 @@ static void
 apply_numeric_params (apriltag_detector_t *td, const TpDetectorParams *p)
 {
   td->quad_decimate = (float) p->quad_decimate;
-  td->nthreads = p->nthreads;
+  td->nthreads = tp_detector_threads (p);
   td->quad_sigma = (float) p->quad_sigma;
   td->refine_edges = p->refine_edges;
   td->decode_sharpening = p->decode_sharpening;
@@ -411,6 +417,52 @@ pool_bloom (const TpDetector *det, GArray *dets)
   }
 }
 
+/* The per-tag work after libapriltag — the corner fit, the saturation count — shared by the
+ * detector's threads: each takes the next tag until none is left. */
+typedef struct {
+  const TpDetector *det;
+  const guint8 *data;
+  int width, height, stride;
+  GArray *dets;
+  gint next;            /* atomic: the next tag to take */
+} RefineJob;
+
+static gpointer
+refine_worker (gpointer data)
+{
+  RefineJob *job = data;
+  guint i;
+
+  while ((i = (guint) g_atomic_int_add (&job->next, 1)) < job->dets->len) {
+    TpDetection *d = &g_array_index (job->dets, TpDetection, i);
+    if (job->det->params.refine_corners)
+      refine_detection (job->det, job->data, job->width, job->height, job->stride, d);
+    d->saturated_fraction = edge_saturation (job->data, job->width, job->height, job->stride,
+        (const double (*)[2]) d->corners);
+  }
+  return NULL;
+}
+
+static void
+refine_all (const TpDetector *det, const guint8 *data, int width, int height, int stride,
+    GArray *dets)
+{
+  RefineJob job = { det, data, width, height, stride, dets, 0 };
+  int n_threads = MIN (tp_detector_threads (&det->params), (int) dets->len);
+  GThread *threads[TP_DETECT_MAX_THREADS];
+  int n_started = 0;
+
+  /* The calling thread works too; a thread that cannot start leaves its share to the others. */
+  for (int t = 1; t < n_threads; t++) {
+    threads[n_started] = g_thread_try_new ("tp-refine", refine_worker, &job, NULL);
+    if (threads[n_started] != NULL)
+      n_started++;
+  }
+  refine_worker (&job);
+  for (int t = 0; t < n_started; t++)
+    g_thread_join (threads[t]);
+}
+
 /* apriltag_detector_detect() is not reentrant for one detector (shared worker pool, timing
  * profile, and here the scratch copy): callers serialise per TpDetector. */
 /* The size of the image libapriltag's quad search works on: @width × @height decimated as
@@ -515,13 +567,10 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
       n_dropped++;
       continue;
     }
-    if (det->params.refine_corners)
-      refine_detection (det, data, width, height, stride, &d);
-    d.saturated_fraction = edge_saturation (data, width, height, stride,
-        (const double (*)[2]) d.corners);
     g_array_append_val (out, d);
   }
   apriltag_detections_destroy (found);
+  refine_all (det, data, width, height, stride, out);
   if (det->params.refine_corners && det->params.correct_bloom)
     pool_bloom (det, out);
 

@@ -30,7 +30,9 @@ typedef struct {
   const char *family;        /* libapriltag family name, e.g. "tag36h11" */
   double quad_decimate;      /* QD: decimation of the quad search: 1.5 or a whole number in
                               * 1 .. TP_DETECT_MAX_QUAD_DECIMATE */
-  int nthreads;              /* NT: worker threads, >= 1 */
+  int nthreads;              /* NT: threads of libapriltag's search and of the per-tag corner
+                                fits, 0 = one per core (g_get_num_processors), up to
+                                TP_DETECT_MAX_THREADS */
   double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
   gboolean refine_edges;     /* snap quad edges to strong gradients */
   double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
@@ -50,11 +52,16 @@ typedef struct {
                                 tag36h10, tag36h11 only; default TRUE */
 } TpDetectorParams;
 
+#define TP_DETECT_MAX_THREADS 256
+
+/* The threads @p asks for: nthreads, or the machine's cores for 0. */
+TP_API int tp_detector_threads (const TpDetectorParams *p);
+
 /* Half-width of the band around a tag's quad edges whose clipped pixels
  * TpDetection.saturated_fraction counts, px. */
 #define TP_DETECT_SATURATION_BAND_PX 4
 
-/* Fills @p with the defaults: tag36h11, QD 2, NT 1, sigma 0, refine on, sharpening 0.25,
+/* Fills @p with the defaults: tag36h11, QD 2, NT 0 (all cores), sigma 0, refine on, sharpening 0.25,
  * max hamming 2, min margin 0, border 4 px, corner refinement and bloom correction on, no
  * camera. */
 TP_API void tp_detector_params_init (TpDetectorParams *p);
