@@ -37,6 +37,7 @@
 #include "gsttagposeelements.h"
 #include "gsttagposeproperty.h"
 
+#include <math.h>
 #include <string.h>
 #include <gst/video/video.h>
 #include <tagpose/tagpose.h>
@@ -61,10 +62,12 @@ enum
   PROP_CAMERA,
   PROP_BIT_DEPTH,
   PROP_EFFECTIVE_BIT_DEPTH,
+  PROP_EFFECTIVE_QUAD_DECIMATE,
 };
 
 /* Notified from the streaming thread when it changes. */
 static GParamSpec *effective_bit_depth_pspec;
+static GParamSpec *effective_quad_decimate_pspec;
 
 #define MAX_NTHREADS 256
 
@@ -109,6 +112,9 @@ struct _GstTagposeApriltagDetect
                                    largest sample since set_info() */
   /* Atomic (read by get_property): the bit depth GRAY16_LE was last converted with, 0 = none. */
   guint effective_bit_depth;
+  /* Atomic (read by get_property): the decimation the last frame was searched at × 10, 0 =
+   * none yet (notified when it changes). */
+  gint effective_quad_decimate_x10;
 };
 
 G_DEFINE_TYPE (GstTagposeApriltagDetect, gst_tagpose_apriltag_detect,
@@ -269,6 +275,9 @@ gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
     case PROP_EFFECTIVE_BIT_DEPTH:
       g_value_set_uint (value, g_atomic_int_get (&self->effective_bit_depth));
       break;
+    case PROP_EFFECTIVE_QUAD_DECIMATE:
+      g_value_set_float (value, g_atomic_int_get (&self->effective_quad_decimate_x10) / 10.0f);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID (object, prop_id, pspec);
       break;
@@ -335,6 +344,7 @@ gst_tagpose_apriltag_detect_start (GstBaseTransform * trans)
     goto fail;
   }
   self->failing = FALSE;
+  g_atomic_int_set (&self->effective_quad_decimate_x10, 0);
   self->overexposed = FALSE;
   return TRUE;
 
@@ -635,6 +645,13 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
     g_error_free (error);
   }
   self->failing = !ok;
+  {
+    gint qd_x10 = (gint) lround (10.0 * tp_detector_get_effective_quad_decimate (self->detector));
+    if (g_atomic_int_get (&self->effective_quad_decimate_x10) != qd_x10) {
+      g_atomic_int_set (&self->effective_quad_decimate_x10, qd_x10);
+      g_object_notify_by_pspec (G_OBJECT (self), effective_quad_decimate_pspec);
+    }
+  }
 
   g_array_set_size (self->tags, self->detections->len);
   saturated = 0;
@@ -711,8 +728,10 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
   g_object_class_install_property (gobject_class, PROP_QUAD_DECIMATE,
       g_param_spec_float ("quad-decimate", "Quad decimate",
           "Decimation factor of the quad search (faster, less range); corners are "
-          "still refined at full resolution. 1.5 or a whole number; the decimated frame must "
-          "be 4 .. 32767 px a side (other frames pass flagged as failed, with a warning)", 1.0f,
+          "still refined at full resolution. 0 = auto: the largest that leaves the tags' "
+          "modules 4 px (at most 16), see effective-quad-decimate; else 1.5 or a whole number; "
+          "the decimated frame must be 4 .. 32767 px a side (other frames pass flagged as "
+          "failed, with a warning)", 0.0f,
           (gfloat) TP_DETECT_MAX_QUAD_DECIMATE,
           defaults.quad_decimate, flags));
   g_object_class_install_property (gobject_class, PROP_NTHREADS,
@@ -768,6 +787,12 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
       MAX_BIT_DEPTH, 0, G_PARAM_READABLE | G_PARAM_STATIC_STRINGS);
   g_object_class_install_property (gobject_class, PROP_EFFECTIVE_BIT_DEPTH,
       effective_bit_depth_pspec);
+  effective_quad_decimate_pspec = g_param_spec_float ("effective-quad-decimate",
+      "Effective quad decimate", "The decimation the last frame's quad search ran at "
+      "(quad-decimate, or auto's choice); 0 before the first frame", 0.0f,
+      (gfloat) TP_DETECT_MAX_QUAD_DECIMATE, 0.0f, G_PARAM_READABLE | G_PARAM_STATIC_STRINGS);
+  g_object_class_install_property (gobject_class, PROP_EFFECTIVE_QUAD_DECIMATE,
+      effective_quad_decimate_pspec);
 
   gst_element_class_add_static_pad_template (element_class, &sink_template);
   gst_element_class_add_static_pad_template (element_class, &src_template);

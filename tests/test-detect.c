@@ -13,6 +13,7 @@
 #include <apriltag/tag36h11.h>
 
 #include <tagpose/tagpose.h>
+#include <tagpose/tp-h811.h>
 #include "tp-test-util.h"
 #include <tagpose/tagpose-sim.h>
 
@@ -228,6 +229,7 @@ test_stride (void **state)
   TpDetectorParams p;
 
   tp_detector_params_init (&p);
+  p.quad_decimate = 2;   /* auto would search the two frames at different decimations */
   TpDetector *det = tp_detector_new (&p, NULL);
   render_tags ("tag36h11", 2, -7, img, IMG_W);
   memset (padded, 0, stride * IMG_H);
@@ -479,6 +481,88 @@ test_family_switch (void **state)
 
 /* ---- settings and bad input -------------------------------------------------------------- */
 
+/* Detects @img (w × h) @n_frames times with auto decimation; returns the effective decimation
+ * of the last frame and leaves its detections in @out. */
+static double
+detect_auto (const guint8 *img, int w, int h, int n_frames, GArray *out)
+{
+  GError *error = NULL;
+  TpDetectorParams p;
+  TpDetector *det;
+  double qd;
+
+  tp_detector_params_init (&p);
+  assert_true (p.quad_decimate == 0.0);
+  det = tp_detector_new (&p, &error);
+  g_assert_no_error (error);
+  for (int f = 0; f < n_frames; f++)
+    assert_true (tp_detector_detect (det, img, w, h, w, out, NULL, &error));
+  qd = tp_detector_get_effective_quad_decimate (det);
+  tp_detector_free (det);
+  return qd;
+}
+
+/* Auto decimation chooses as documented: the smallest module over TP_DETECT_AUTO_MODULE_PX,
+ * 1.5 or whole, at most TP_DETECT_AUTO_MAX_QD; the first frame searches coarse to fine. Corners
+ * are those of a fine search (they are refined at full resolution). */
+static void
+test_auto_decimation (void **state)
+{
+  guint8 *img = g_malloc (IMG_W * IMG_H);
+  GArray *fine = new_detections (), *dets = new_detections ();
+  GError *error = NULL;
+  TpDetectorParams p;
+  TpDetector *det;
+  double module;
+
+  /* Small tags: 10 mm at 100 mm through f = 600 px, 60 px, 7.5 px modules: 7.5 / 4 -> 1.5. */
+  render_tags ("tag36h11", 2, 0, img, IMG_W);
+  tp_detector_params_init (&p);
+  p.quad_decimate = 1;
+  det = tp_detector_new (&p, &error);
+  assert_true (tp_detector_detect (det, img, IMG_W, IMG_H, IMG_W, fine, NULL, &error));
+  tp_detector_free (det);
+  assert_int_equal (fine->len, 2);
+  module = hypot (g_array_index (fine, TpDetection, 0).corners[1][0]
+      - g_array_index (fine, TpDetection, 0).corners[0][0],
+      g_array_index (fine, TpDetection, 0).corners[1][1]
+      - g_array_index (fine, TpDetection, 0).corners[0][1]) / 8;
+  print_message ("module %.2f px\n", module);
+  assert_true (module / TP_DETECT_AUTO_MODULE_PX >= 1.5 && module / TP_DETECT_AUTO_MODULE_PX < 2);
+  assert_double_near (detect_auto (img, IMG_W, IMG_H, 2, dets), 1.5, 0);
+  assert_int_equal (dets->len, fine->len);
+  for (guint i = 0; i < dets->len; i++)
+    for (int c = 0; c < 4; c++)
+      for (int a = 0; a < 2; a++)
+        assert_double_near (g_array_index (dets, TpDetection, i).corners[c][a],
+            g_array_index (fine, TpDetection, i).corners[c][a], 2e-3);
+  g_free (img);
+
+  /* The paper's set-up: 2.4 mm tags at the home distance, ~56 px modules: 14. */
+  {
+    char *lut_path = tp_test_data_path ("h811.lut"), *cam_path = tp_test_data_path ("h811-camera.yml");
+    TpLut *lut = tp_lut_load (lut_path, &error);
+    TpCamera cam;
+    TpRenderParams rp;
+    TpPose pose;
+    guint8 *big;
+
+    assert_true (tp_camera_load (cam_path, &cam, &error));
+    big = g_malloc ((gsize) cam.width * cam.height);
+    tp_render_params_init (&rp);
+    tp_pose_from_xyz_euler_deg (0.3, -0.2, TP_H811_HOME_DISTANCE_MM, 1, -1, 4, &pose);
+    assert_true (tp_render (lut, &cam, &pose, &rp, big, cam.width, &error));
+    assert_double_near (detect_auto (big, cam.width, cam.height, 2, dets), 14, 0);
+    assert_true (dets->len >= 6);
+    g_free (big);
+    tp_lut_free (lut);
+    g_free (lut_path);
+    g_free (cam_path);
+  }
+  g_array_unref (fine);
+  g_array_unref (dets);
+}
+
 /* The corner fits run on several threads: the same detections, bit for bit, as on one. */
 static void
 test_threads_same_result (void **state)
@@ -523,7 +607,7 @@ test_params_init (void **state)
   TpDetectorParams p;
   tp_detector_params_init (&p);
   assert_string_equal (p.family, "tag36h11");
-  assert_true (p.quad_decimate == 2 && p.nthreads == 0 && p.quad_sigma == 0);
+  assert_true (p.quad_decimate == 0 && p.nthreads == 0 && p.quad_sigma == 0);
   assert_int_equal (tp_detector_threads (&p), (int) g_get_num_processors ());
   assert_true (p.refine_edges && p.decode_sharpening == 0.25 && p.max_hamming == 2);
   assert_true (p.min_margin == 0 && p.border_px == 4);
@@ -538,7 +622,7 @@ test_bad_params (void **state)
     int field;
     double value;
   } bad[] = {
-    { 0, 0.5 }, { 0, 2.5 }, { 0, 1.3 }, { 0, 257 }, { 0, 1e9 }, { 0, INFINITY }, { 1, -1 },
+    { 0, 0.5 }, { 0, -1 }, { 0, 2.5 }, { 0, 1.3 }, { 0, 257 }, { 0, 1e9 }, { 0, INFINITY }, { 1, -1 },
     { 1, 257 },
     { 2, NAN }, { 3, -0.1 }, { 4, 4 }, { 4, -1 }, { 5, NAN }, { 6, -1 }, { 6, INFINITY },
   };
@@ -681,6 +765,7 @@ main (void)
     cmocka_unit_test (test_all_families),
     cmocka_unit_test (test_family_switch),
     cmocka_unit_test (test_threads_same_result),
+    cmocka_unit_test (test_auto_decimation),
     cmocka_unit_test (test_params_init),
     cmocka_unit_test (test_bad_params),
     cmocka_unit_test (test_bad_image),

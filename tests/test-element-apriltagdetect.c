@@ -98,8 +98,9 @@ make_frame (GstVideoFormat format, int id, int ox, int oy, ExpectedTag *expect)
 
 typedef enum { DEFAULT_SETTINGS, EXACT_SETTINGS } Settings;
 
-/* A harness around apriltagdetect fed @format frames. EXACT_SETTINGS: quad-decimate=1,
- * refine-edges=false. */
+/* A harness around apriltagdetect fed @format frames. DEFAULT_SETTINGS: the defaults but
+ * quad-decimate=2 (auto decimation searches a first frame and the next ones differently, and
+ * these tests compare frames); EXACT_SETTINGS: quad-decimate=1, refine-edges=false. */
 static GstHarness *
 new_harness (const char *format, Settings settings)
 {
@@ -109,6 +110,8 @@ new_harness (const char *format, Settings settings)
 
   if (settings == EXACT_SETTINGS)
     g_object_set (h->element, "quad-decimate", 1.0f, "refine-edges", FALSE, NULL);
+  else
+    g_object_set (h->element, "quad-decimate", 2.0f, NULL);
   gst_harness_set_src_caps_str (h, caps);
   g_free (caps);
   return h;
@@ -353,7 +356,7 @@ test_property_defaults_and_ranges (void **state)
           (G_OBJECT_GET_CLASS (e), "family")), family);
   assert_string_equal (family_str, "tag36h11");
   g_free (family_str);
-  assert_true (quad_decimate == 2.0f);
+  assert_true (quad_decimate == 0.0f);   /* auto */
   assert_int_equal (nthreads, 0);   /* one thread per core */
   assert_int_equal (G_PARAM_SPEC_INT (g_object_class_find_property (G_OBJECT_GET_CLASS (e),
               "nthreads"))->minimum, 0);
@@ -363,7 +366,7 @@ test_property_defaults_and_ranges (void **state)
   assert_int_equal (max_hamming, 2);
   assert_true (min_margin == 0.0f);
   assert_true (refine_corners);
-  assert_true (G_PARAM_SPEC_FLOAT (qd)->minimum == 1.0f);
+  assert_true (G_PARAM_SPEC_FLOAT (qd)->minimum == 0.0f);
   assert_true (qd->flags & GST_PARAM_MUTABLE_PLAYING);
 
   /* GRAY16_LE: auto by default, up to 16 bits; the depth in use is read-only. */
@@ -742,7 +745,7 @@ test_frames_libapriltag_cannot_take (void **state)
     "videotestsrc num-buffers=2 ! video/x-raw,format=GRAY8,width=16,height=16 "
         "! apriltagdetect quad-decimate=8 ! fakesink",
     "videotestsrc num-buffers=2 ! video/x-raw,format=GRAY8,width=16,height=65536 "
-        "! apriltagdetect ! fakesink",
+        "! apriltagdetect quad-decimate=2 ! fakesink",
   };
 
   for (guint i = 0; i < G_N_ELEMENTS (pipelines); i++) {
@@ -1034,6 +1037,8 @@ new_conv_harness (const char *format, guint bit_depth)
 
   if (bit_depth != 0)
     g_object_set (h->element, "bit-depth", bit_depth, NULL);
+  /* These tests compare frames: auto decimation would search the first one differently. */
+  g_object_set (h->element, "quad-decimate", 2.0f, NULL);
   gst_harness_set_src_caps_str (h, caps);
   g_free (caps);
   return h;
@@ -1286,7 +1291,7 @@ test_packed_yuv (void **state)
 static void
 test_conversion_size_change (void **state)
 {
-  GstHarness *h = gst_harness_new ("apriltagdetect");
+  GstHarness *h = new_conv_harness ("UYVY", 0);
   RenderScene scene;
   guint8 *plane;
   GstBuffer *expected, *small, *out;

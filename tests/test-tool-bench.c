@@ -127,7 +127,7 @@ test_bad_options (void **state)
   } cases[] = {
     { { "--frames=1", NULL }, "--frames" },
     { { "--frames=two", NULL }, "--frames" },
-    { { "--qd=0", NULL }, "--qd" },
+    { { "--qd=0.5", NULL }, "--qd" },
     { { "--qd=2,", NULL }, "--qd" },
     { { "--nt=1,x", NULL }, "--nt" },
     { { "--no-such-option", NULL }, "--no-such-option" },

@@ -31,8 +31,8 @@ static GOptionEntry entries[] = {
   { "frames", 'n', 0, G_OPTION_ARG_INT, &n_frames, "Frames per measurement, >= 2 (default 10)", "N" },
   { "lut", 0, 0, G_OPTION_ARG_FILENAME, &lut_path, "Tag LUT (default data/h811.lut)", "FILE" },
   { "camera", 0, 0, G_OPTION_ARG_FILENAME, &camera_path, "Camera file (default data/h811-camera.yml)", "FILE" },
-  { "qd", 0, 0, G_OPTION_ARG_STRING, &qd_list, "Quad-decimate values (default 1,2,4)", "LIST" },
-  { "nt", 0, 0, G_OPTION_ARG_STRING, &nt_list, "Thread counts (default 1,2)", "LIST" },
+  { "qd", 0, 0, G_OPTION_ARG_STRING, &qd_list, "Quad-decimate values, 0 = auto (default 0,1,2,4; bare libapriltag runs QD 2 in the auto row)", "LIST" },
+  { "nt", 0, 0, G_OPTION_ARG_STRING, &nt_list, "Thread counts, 0 = one per core (default 0,1)", "LIST" },
   { "solver", 0, 0, G_OPTION_ARG_STRING, &solver, "pnp solver (default sqpnp)", "NAME" },
   { "mode", 0, 0, G_OPTION_ARG_STRING, &mode, "pnp mode (default joint)", "MODE" },
   { "seed", 0, 0, G_OPTION_ARG_INT, &seed, "Pose and noise seed (default 1)", "N" },
@@ -47,8 +47,10 @@ parse_list (const char *s, const char *option)
   for (char **p = parts; *p; p++) {
     char *end;
     double v = g_ascii_strtod (*p, &end);
-    if (end == *p || *end != '\0' || v < 1) {
-      g_printerr ("tagpose-bench: --%s: '%s' is not a number >= 1\n", option, *p);
+    /* 0: auto decimation, or one thread per core (apriltagdetect's defaults). */
+    if (end == *p || *end != '\0' || !(v == 0 || v >= 1)) {
+      g_printerr ("tagpose-bench: --%s: '%s' is not 0 (the default: auto) or a number >= 1\n",
+          option, *p);
       exit (2);
     }
     g_array_append_val (a, v);
@@ -71,7 +73,7 @@ bench_apriltag (guint8 **frames, const TpCamera *cam, double qd, int nt, double 
   apriltag_detector_t *td = apriltag_detector_create ();
   apriltag_detector_add_family_bits (td, tf, 2);
   td->quad_decimate = qd;
-  td->nthreads = nt;
+  td->nthreads = nt > 0 ? nt : (int) g_get_num_processors ();
   int n_tags = 0;
   double t0 = now_s ();
   for (int i = 0; i < n_frames; i++) {
@@ -118,8 +120,12 @@ bench_pipeline (guint8 **frames, const TpCamera *cam, double qd, int nt, const c
       cam->width, cam->height, qd, nt, lut, camfile, solver, mode);
   GstElement *pipe = gst_parse_launch (desc, &error);
   g_free (desc);
-  if (pipe == NULL) {
-    g_printerr ("tagpose-bench: %s\n", error->message);
+  /* A missing element gives a partial pipeline *and* an error. */
+  if (pipe == NULL || error != NULL) {
+    g_printerr ("tagpose-bench: %s (is the tagpose plugin on GST_PLUGIN_PATH? meson devenv)\n",
+        error->message);
+    g_clear_error (&error);
+    g_clear_object (&pipe);
     return -1;
   }
   GstElement *src = gst_bin_get_by_name (GST_BIN (pipe), "src");
@@ -184,8 +190,8 @@ main (int argc, char **argv)
     lut_path = tp_tool_data_file ("h811.lut");
   if (camera_path == NULL)
     camera_path = tp_tool_data_file ("h811-camera.yml");
-  GArray *qds = parse_list (qd_list ? qd_list : "1,2,4", "qd");
-  GArray *nts = parse_list (nt_list ? nt_list : "1,2", "nt");
+  GArray *qds = parse_list (qd_list ? qd_list : "0,1,2,4", "qd");
+  GArray *nts = parse_list (nt_list ? nt_list : "0,1", "nt");
   if (solver == NULL)
     solver = g_strdup ("sqpnp");
   if (mode == NULL)
@@ -230,11 +236,15 @@ main (int argc, char **argv)
       double qd = g_array_index (qds, double, a);
       int nt = (int) g_array_index (nts, double, b);
       double tags;
-      double at_fps = bench_apriltag (frames, &cam, qd, nt, &tags);
+      /* Bare libapriltag has no auto decimation: its row shows QD 2 beside the pipeline's. */
+      double at_fps = bench_apriltag (frames, &cam, qd > 0 ? qd : 2, nt, &tags);
       double pipe_fps = bench_pipeline (frames, &cam, qd, nt, lut_path, camera_path);
       if (pipe_fps < 0)
         status = 1;
-      g_print ("%4g %4d %10.1f %16.2f %16.2f\n", qd, nt, tags, at_fps, pipe_fps);
+      char qd_text[16];
+      g_snprintf (qd_text, sizeof qd_text, "%g", qd);
+      g_print ("%4s %4d %10.1f %16.2f %16.2f\n", qd > 0 ? qd_text : "auto", nt, tags, at_fps,
+          pipe_fps);
     }
   }
 

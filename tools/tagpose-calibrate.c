@@ -152,8 +152,9 @@ make_options (int n_images, TpCalibOptions *o, TpDetectorParams *dp, GError **er
   o->min_views_per_tag = opt_min_views;
   o->array_fix_camera = opt_fix_camera || opt_camera != NULL;
 
-  if (!(opt_quad_decimate >= 1))
-    return tp_tool_bad_option (error, "--quad-decimate", "must be >= 1 (got %g)", opt_quad_decimate);
+  if (!(opt_quad_decimate == 0 || opt_quad_decimate >= 1))
+    return tp_tool_bad_option (error, "--quad-decimate", "must be 0 (auto) or >= 1 (got %g)",
+        opt_quad_decimate);
   if (opt_nthreads < 0 || opt_nthreads > TP_DETECT_MAX_THREADS)
     return tp_tool_bad_option (error, "--nthreads", "must be in 0 (all cores) .. %d (got %d)",
         TP_DETECT_MAX_THREADS, opt_nthreads);
@@ -312,7 +313,8 @@ main (int argc, char **argv)
   int *index = NULL, status = 2;
 
   tp_detector_params_init (&dp);
-  opt_quad_decimate = dp.quad_decimate;
+  /* Not auto: the views of a calibration differ, and every tag of each should be found. */
+  opt_quad_decimate = 2.0;
   opt_nthreads = dp.nthreads;
   opt_border = dp.border_px;
   g_option_context_set_summary (ctx,

@@ -27,6 +27,10 @@ struct _TpDetector {
   apriltag_detector_t *td;        /* owned */
   guint8 *scratch;                /* copy of the frame when libapriltag would blur it in place */
   gsize scratch_size;
+  /* Auto decimation (params.quad_decimate 0): */
+  double auto_qd;                 /* for the next frame, 0 = no tags known: search */
+  guint auto_count;               /* tags the last frame found */
+  double effective_qd;            /* the decimation the last frame was searched at */
 };
 
 int
@@ -39,7 +43,7 @@ void
 tp_detector_params_init (TpDetectorParams *p)
 {
   p->family = "tag36h11";
-  p->quad_decimate = 2.0;
+  p->quad_decimate = 0.0;
   p->nthreads = 0;
   p->quad_sigma = 0.0;
   p->refine_edges = TRUE;
@@ -85,9 +89,11 @@ check_params (const TpDetectorParams *p, const TpFamily **entry, GError **error)
     g_free (known);
     return FALSE;
   }
-  if (!(p->quad_decimate >= 1.0 && p->quad_decimate <= TP_DETECT_MAX_QUAD_DECIMATE)) {
+  if (!(p->quad_decimate == 0.0
+          || (p->quad_decimate >= 1.0 && p->quad_decimate <= TP_DETECT_MAX_QUAD_DECIMATE))) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
-        "quad-decimate: %g is not in 1 .. %g", p->quad_decimate, TP_DETECT_MAX_QUAD_DECIMATE);
+        "quad-decimate: %g is not 0 (auto) or in 1 .. %g", p->quad_decimate,
+        TP_DETECT_MAX_QUAD_DECIMATE);
     return FALSE;
   }
   /* libapriltag decimates by the whole part but scales the corners back by the value itself. */
@@ -166,7 +172,7 @@ build_detector (const TpFamily *entry, int max_hamming, apriltag_family_t **fami
 static void
 apply_numeric_params (apriltag_detector_t *td, const TpDetectorParams *p)
 {
-  td->quad_decimate = (float) p->quad_decimate;
+  td->quad_decimate = p->quad_decimate > 0.0 ? (float) p->quad_decimate : 1.0f;
   td->nthreads = tp_detector_threads (p);
   td->quad_sigma = (float) p->quad_sigma;
   td->refine_edges = p->refine_edges;
@@ -219,6 +225,9 @@ tp_detector_set_params (TpDetector *det, const TpDetectorParams *params, GError 
   }
 
   apply_numeric_params (det->td, params);
+  /* New settings, a new search. */
+  det->auto_qd = 0.0;
+  det->auto_count = 0;
   det->params = *params;
   g_free (det->family_name);
   det->family_name = g_strdup (entry->name);
@@ -507,12 +516,135 @@ check_quad_image (float quad_decimate, int width, int height, GError **error)
   return TRUE;
 }
 
+/* One libapriltag search at decimation @qd (checked by the caller): the detections that pass
+ * the margin and the border into @out (cleared first), those dropped at the border counted in
+ * @n_dropped. */
+static void
+search (TpDetector *det, const guint8 *data, int width, int height, int stride, double qd,
+    GArray *out, int *n_dropped)
+{
+  const guint8 *buf = data;
+
+  g_array_set_size (out, 0);
+  *n_dropped = 0;
+  det->td->quad_decimate = (float) qd;
+  det->effective_qd = qd;
+  if (filters_in_place (det->td)) {
+    gsize size = (gsize) stride * (height - 1) + width;
+    if (size > det->scratch_size) {
+      g_free (det->scratch);
+      det->scratch = g_malloc (size);
+      det->scratch_size = size;
+    }
+    memcpy (det->scratch, data, size);
+    buf = det->scratch;
+  }
+
+  image_u8_t im = { .width = width, .height = height, .stride = stride, .buf = (guint8 *) buf };
+  zarray_t *found = apriltag_detector_detect (det->td, &im);
+
+  for (int i = 0; i < zarray_size (found); i++) {
+    apriltag_detection_t *ad;
+    TpDetection d;
+
+    zarray_get (found, i, &ad);
+    if (ad->decision_margin < det->params.min_margin)
+      continue;
+    convert_detection (ad, &d);
+    if (!quiet_zone_inside (&d, det->family, width, height, det->params.border_px)) {
+      (*n_dropped)++;
+      continue;
+    }
+    g_array_append_val (out, d);
+  }
+  apriltag_detections_destroy (found);
+}
+
+/* The largest decimation libapriltag takes (1.5 or whole, at most @qd) whose quad-search image
+ * of @width × @height is usable, or 0. */
+static double
+usable_qd (double qd, int width, int height)
+{
+  for (; qd >= 1.0; qd = qd > 2.0 ? floor (qd) - 1.0 : qd == 2.0 ? 1.5 : qd == 1.5 ? 1.0 : 0.0)
+    if (check_quad_image ((float) qd, width, height, NULL))
+      return qd;
+  return 0.0;
+}
+
+/* The decimation for the next frame: the tags' smallest module, in px, over
+ * TP_DETECT_AUTO_MODULE_PX (what the quad search needs with margin), 1.5 or whole, at most
+ * TP_DETECT_AUTO_MAX_QD. */
+static double
+auto_qd_for (const TpDetector *det, const GArray *dets)
+{
+  double module = INFINITY, qd;
+
+  for (guint i = 0; i < dets->len; i++) {
+    const TpDetection *d = &g_array_index (dets, TpDetection, i);
+    double edges = 0.0;
+    for (int c = 0; c < 4; c++)
+      edges += hypot (d->corners[(c + 1) % 4][0] - d->corners[c][0],
+          d->corners[(c + 1) % 4][1] - d->corners[c][1]) / 4;
+    module = MIN (module, edges / det->family->width_at_border);
+  }
+  qd = module / TP_DETECT_AUTO_MODULE_PX;
+  if (qd >= 2.0)
+    return MIN (floor (qd), TP_DETECT_AUTO_MAX_QD);
+  return qd >= 1.5 ? 1.5 : 1.0;
+}
+
+/* quad_decimate 0: the decimation the last frame's tags allow; without them (the first frame,
+ * after frames without tags) from coarse to fine until tags are found. A frame that finds
+ * fewer tags than the one before is searched again at half the decimation, and the better
+ * result kept. */
+static gboolean
+search_auto (TpDetector *det, const guint8 *data, int width, int height, int stride,
+    GArray *out, int *n_dropped, GError **error)
+{
+  double qd = usable_qd (det->auto_qd > 0.0 ? det->auto_qd : TP_DETECT_AUTO_MAX_QD, width, height);
+
+  if (qd == 0.0)
+    return check_quad_image (1.0f, width, height, error);
+  search (det, data, width, height, stride, qd, out, n_dropped);
+  if (det->auto_qd == 0.0) {
+    while (out->len == 0 && qd > 1.0) {
+      qd = usable_qd (qd > 2.0 ? floor (qd / 2.0) : 1.0, width, height);
+      if (qd == 0.0)
+        break;
+      search (det, data, width, height, stride, qd, out, n_dropped);
+    }
+  } else if (out->len < det->auto_count && qd > 1.0) {
+    double finer = usable_qd (qd > 2.0 ? floor (qd / 2.0) : 1.0, width, height);
+    GArray *again = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+    int dropped = 0;
+    if (finer > 0.0) {
+      search (det, data, width, height, stride, finer, again, &dropped);
+      if (again->len > out->len) {
+        g_array_set_size (out, 0);
+        g_array_append_vals (out, again->data, again->len);
+        *n_dropped = dropped;
+      } else {
+        det->effective_qd = qd;
+      }
+    }
+    g_array_unref (again);
+  }
+  det->auto_count = out->len;
+  det->auto_qd = out->len > 0 ? auto_qd_for (det, out) : 0.0;
+  return TRUE;
+}
+
+double
+tp_detector_get_effective_quad_decimate (const TpDetector *det)
+{
+  return det->effective_qd;
+}
+
 gboolean
 tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
     int stride, GArray *out, int *n_border_dropped, GError **error)
 {
   int n_dropped = 0;
-  guint8 *buf = (guint8 *) data;
 
   g_return_val_if_fail (det != NULL && out != NULL, FALSE);
   g_return_val_if_fail (g_array_get_element_size (out) == sizeof (TpDetection), FALSE);
@@ -536,40 +668,12 @@ tp_detector_detect (TpDetector *det, const guint8 *data, int width, int height,
         "detect: stride %d is smaller than the width %d", stride, width);
     return FALSE;
   }
-  if (!check_quad_image (det->td->quad_decimate, width, height, error))
+  if (det->params.quad_decimate > 0.0) {
+    if (!check_quad_image (det->td->quad_decimate, width, height, error))
+      return FALSE;
+    search (det, data, width, height, stride, det->params.quad_decimate, out, &n_dropped);
+  } else if (!search_auto (det, data, width, height, stride, out, &n_dropped, error))
     return FALSE;
-
-  if (filters_in_place (det->td)) {
-    gsize size = (gsize) stride * (height - 1) + width;
-    if (size > det->scratch_size) {
-      g_free (det->scratch);
-      det->scratch = g_malloc (size);
-      det->scratch_size = size;
-    }
-    memcpy (det->scratch, data, size);
-    buf = det->scratch;
-  }
-
-  image_u8_t im = { .width = width, .height = height, .stride = stride, .buf = buf };
-  zarray_t *found = apriltag_detector_detect (det->td, &im);
-
-  for (int i = 0; i < zarray_size (found); i++) {
-    apriltag_detection_t *ad;
-    TpDetection d;
-    gboolean near_edge = FALSE;
-
-    zarray_get (found, i, &ad);
-    if (ad->decision_margin < det->params.min_margin)
-      continue;
-    convert_detection (ad, &d);
-    near_edge = !quiet_zone_inside (&d, det->family, width, height, det->params.border_px);
-    if (near_edge) {
-      n_dropped++;
-      continue;
-    }
-    g_array_append_val (out, d);
-  }
-  apriltag_detections_destroy (found);
   refine_all (det, data, width, height, stride, out);
   if (det->params.refine_corners && det->params.correct_bloom)
     pool_bloom (det, out);

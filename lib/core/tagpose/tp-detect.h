@@ -29,7 +29,10 @@ G_BEGIN_DECLS
 typedef struct {
   const char *family;        /* libapriltag family name, e.g. "tag36h11" */
   double quad_decimate;      /* QD: decimation of the quad search: 1.5 or a whole number in
-                              * 1 .. TP_DETECT_MAX_QUAD_DECIMATE */
+                              * 1 .. TP_DETECT_MAX_QUAD_DECIMATE; 0 = auto (the default): the
+                              * largest that leaves the last frame's smallest tag module
+                              * TP_DETECT_AUTO_MODULE_PX, at most TP_DETECT_AUTO_MAX_QD; without
+                              * tags, coarse to fine until some are found */
   int nthreads;              /* NT: threads of libapriltag's search and of the per-tag corner
                                 fits, 0 = one per core (g_get_num_processors), up to
                                 TP_DETECT_MAX_THREADS */
@@ -54,6 +57,12 @@ typedef struct {
 
 #define TP_DETECT_MAX_THREADS 256
 
+/* Auto decimation: a tag module must keep this many px in the quad search's image, and the
+ * decimation stays at most TP_DETECT_AUTO_MAX_QD (the corners are refined at full resolution
+ * whatever the decimation). */
+#define TP_DETECT_AUTO_MODULE_PX 4.0
+#define TP_DETECT_AUTO_MAX_QD 16.0
+
 /* The threads @p asks for: nthreads, or the machine's cores for 0. */
 TP_API int tp_detector_threads (const TpDetectorParams *p);
 
@@ -61,7 +70,7 @@ TP_API int tp_detector_threads (const TpDetectorParams *p);
  * TpDetection.saturated_fraction counts, px. */
 #define TP_DETECT_SATURATION_BAND_PX 4
 
-/* Fills @p with the defaults: tag36h11, QD 2, NT 0 (all cores), sigma 0, refine on, sharpening 0.25,
+/* Fills @p with the defaults: tag36h11, QD 0 (auto), NT 0 (all cores), sigma 0, refine on, sharpening 0.25,
  * max hamming 2, min margin 0, border 4 px, corner refinement and bloom correction on, no
  * camera. */
 TP_API void tp_detector_params_init (TpDetectorParams *p);
@@ -104,6 +113,10 @@ TP_API gboolean tp_detector_set_params (TpDetector *det, const TpDetectorParams 
 
 /* Current settings (the family string is owned by the detector). */
 TP_API const TpDetectorParams *tp_detector_get_params (const TpDetector *det);
+
+/* The decimation the last tp_detector_detect() searched at (its last search, with auto), 0
+ * before the first. */
+TP_API double tp_detector_get_effective_quad_decimate (const TpDetector *det);
 
 /* Detects tags in a borrowed 8-bit plane. @out (a GArray of TpDetection, caller-owned) is
  * cleared then filled. @n_border_dropped, if not NULL, receives the count dropped at the image
