@@ -19,6 +19,17 @@ add_project_arguments(
   language : 'c')
 add_project_arguments('-Wno-unused-parameter', language : 'cpp')
 
+# -Dfuzzing (tests/fuzz, docs/FUZZING.md): every target gets libFuzzer's coverage
+# instrumentation, so the fuzzer sees the libraries and the plugin, not only the harnesses.
+fuzzing = get_option('fuzzing').require(cc.get_id() == 'clang',
+  error_message : 'needs clang: CC=clang-14 CXX=clang++-14 meson setup ... (scripts/fuzz.sh)')
+fuzzing = fuzzing.require(
+  get_option('b_sanitize').contains('address') and not get_option('b_lundef'),
+  error_message : 'needs -Db_sanitize=address,undefined -Db_lundef=false (scripts/fuzz.sh)')
+if fuzzing.allowed()
+  add_project_arguments('-fsanitize=fuzzer-no-link', language : ['c', 'cpp'])
+endif
+
 m_dep = cc.find_library('m', required : true)
 glib_dep = dependency('glib-2.0', version : '>= 2.74')
 gobject_dep = dependency('gobject-2.0')
@@ -52,6 +63,9 @@ subdir('plugins')
 subdir('tools')
 if get_option('tests').allowed()
   subdir('tests')
+endif
+if fuzzing.allowed()
+  subdir('tests/fuzz')
 endif
 
 # `meson devenv -C build` gets the uninstalled plugin and a private registry, so

@@ -2,7 +2,8 @@
 # SPDX-License-Identifier: LGPL-2.1-or-later
 # Installs what tagpose needs on Debian 12 (apt-get, only when something is missing), then
 # configures and builds the tree in $BUILD_DIR (default: build/). Extra arguments go to
-# `meson setup` (e.g. -Db_sanitize=address,undefined).
+# `meson setup` (e.g. -Db_sanitize=address,undefined); with -Dfuzzing=enabled it also installs
+# clang-14 and its libFuzzer runtime (scripts/fuzz.sh). TAGPOSE_SETUP_NO_BUILD=1: configure only.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -15,7 +16,12 @@ packages=(
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
   libopencv-dev libapriltag-dev libpng-dev libcairo2-dev libceres-dev libcmocka-dev
   libaravis-dev libusb-1.0-0-dev aravis-tools-cli iproute2 util-linux bsdextrautils
+  valgrind
 )
+# Fuzzing needs clang and its sanitizer and libFuzzer runtimes; only installed when asked for.
+case " $* " in
+  *" -Dfuzzing=enabled "*) packages+=(clang-14 libclang-rt-14-dev) ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do
@@ -34,4 +40,4 @@ if [ ! -f "$build_dir/build.ninja" ]; then
 elif [ $# -gt 0 ]; then
   meson configure "$build_dir" "$@"
 fi
-ninja -C "$build_dir"
+[ "${TAGPOSE_SETUP_NO_BUILD:-0}" = 1 ] || ninja -C "$build_dir"

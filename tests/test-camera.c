@@ -381,7 +381,8 @@ test_load_errors (void **state)
       "camera_matrix must be 3x3" },
     { "k-scalar.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: 1000\n", "camera_matrix is not a matrix" },
     { "k-short.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
-      "  cols: 3\n  dt: d\n  data: [ 1000., 0., 640. ]\n", "camera_matrix is not a matrix" },
+      "  cols: 3\n  dt: d\n  data: [ 1000., 0., 640. ]\n",
+      "camera_matrix: data must hold rows × cols = 9 numbers" },
     { "k-skew.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
       "  cols: 3\n  dt: d\n  data: [ 1000., 0.5, 640., 0., 1000., 480., 0., 0., 1. ]\n",
       "camera_matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew)" },
@@ -455,6 +456,18 @@ test_load_errors (void **state)
       "  \"camera_matrix\": { \"type_id\": \"opencv-matrix\", \"rows\": 3, \"cols\": 3, \"dt\": \"d\",\n"
       "    \"data\": [ 1000, 0, 640, 0, 1000, 480, 0, 0, 1 ] } }\n",
       "distortion_coefficients tau_y = -0.8 is beyond ±0.785398 rad (45 degrees)" },
+    /* Found by fuzzing (tests/fuzz/regressions/fuzz-camera): OpenCV's YAML parser never
+     * returned on this one; it is refused before OpenCV sees it. */
+    { "hang.yml", 2, "%YAML:1.\n t:2\na---\n ",
+      "not a line of an OpenCV YAML calibration file" },
+    /* OpenCV would allocate rows × cols before it reads the data. */
+    { "huge-rows.xml", 3, "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix "
+      "type_id=\"opencv-matrix\"><rows>4000000000</rows><cols>3</cols><dt>d</dt>"
+      "<data>1 0 0 0 1 0 0 0 1</data></camera_matrix></opencv_storage>\n",
+      "camera_matrix: rows and cols must be integers 0 .. 14" },
+    { "huge-cols.yml", 10, YAML_HEAD D_OK SIZE_OK "camera_matrix: !!opencv-matrix\n  rows: 3\n"
+      "  cols: 100000\n  dt: d\n  data: [ 1000., 0., 640. ]\n",
+      "camera_matrix: rows and cols must be integers 0 .. 14" },
     { "w-huge.xml", 2, "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>100000</image_width>"
       "<image_height>960</image_height>\n<camera_matrix type_id=\"opencv-matrix\"><rows>3</rows>"
       "<cols>3</cols><dt>d</dt><data>1000 0 640 0 1000 480 0 0 1</data></camera_matrix>\n"

@@ -11,12 +11,16 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstring>
+#include <stdexcept>
 #include <string>
 
 #include <opencv2/core.hpp>
 #include "tp-cxx-guard.h"
 
 static const int allowed_n_dist[] = { 0, 4, 5, 8, 12, 14 };
+
+/* The largest rows or cols a calibration matrix has. */
+#define MAX_MATRIX_SIDE TP_CAMERA_MAX_DIST
 
 /* The file being read: its name and text, for errors that name the line of a field. */
 struct Source {
@@ -76,6 +80,25 @@ read_matrix (const cv::FileStorage &fs, const Source &src, const char *key, cv::
   if (node.isNone ()) {
     field_error (src, key, error, "missing %s", key);
     return FALSE;
+  }
+  /* OpenCV allocates the rows × cols a file declares before it reads the data: check them
+   * first (a calibration matrix is at most 3×3 or 14 coefficients). */
+  if (node.isMap ()) {
+    cv::FileNode rows = node["rows"], cols = node["cols"], data = node["data"];
+    if (!rows.isInt () || !cols.isInt () || (int) rows < 0 || (int) rows > MAX_MATRIX_SIDE
+        || (int) cols < 0 || (int) cols > MAX_MATRIX_SIDE) {
+      field_error (src, key, error, "%s: rows and cols must be integers 0 .. %d", key,
+          MAX_MATRIX_SIDE);
+      return FALSE;
+    }
+    /* (dt "2d", "3d", … has that many numbers per element: refused below as not a matrix.) */
+    size_t cells = (size_t) ((int) rows * (int) cols);
+    if (cells > 0 && (!data.isSeq () || data.size () % cells != 0 || data.size () / cells > 4
+            || data.size () == 0)) {
+      field_error (src, key, error, "%s: data must hold rows × cols = %d numbers", key,
+          (int) cells);
+      return FALSE;
+    }
   }
   try {
     node >> m;
@@ -215,6 +238,67 @@ read_camera (const cv::FileStorage &fs, const Source &src, TpCamera *cam, GError
   return TRUE;
 }
 
+/* OpenCV's YAML parser has inputs it never returns from (tests/fuzz/regressions/fuzz-camera:
+ * "%YAML:1.\n t:2\na---\n " spins forever in FileStorage's constructor). Calibration files are
+ * regular, so YAML is held to their shape first: after the %YAML line, each line (comments
+ * and trailing blanks dropped) is blank, "---" or "...", "KEY:" or "KEY: VALUE" with an
+ * identifier KEY, "- VALUE", or numbers, commas and brackets (a matrix's data continued).
+ * Other formats pass unchanged. FALSE with an error naming the line. */
+static gboolean
+check_yaml_lines (const char *path, const char *text, gsize length, GError **error)
+{
+  int line_no = 0;
+  const char *p = text, *end = text + length;
+
+  if (length < 5 || memcmp (text, "%YAML", 5) != 0)
+    return TRUE;
+  while (p < end) {
+    const char *eol = (const char *) memchr (p, '\n', (size_t) (end - p));
+    std::string line (p, eol ? (size_t) (eol - p) : (size_t) (end - p));
+    size_t i = 0, n;
+    gboolean ok;
+
+    p = eol ? eol + 1 : end;
+    line_no++;
+    if (line_no == 1)
+      continue;   /* the %YAML directive */
+    /* A comment starts at a '#' at the start or after a blank (outside quotes: values with
+     * '#' are not in calibration files). */
+    for (size_t k = 0; k < line.size (); k++)
+      if (line[k] == '#' && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
+        line.resize (k);
+        break;
+      }
+    while (!line.empty () && (line.back () == ' ' || line.back () == '\t' || line.back () == '\r'))
+      line.pop_back ();
+    while (i < line.size () && (line[i] == ' ' || line[i] == '\t'))
+      i++;
+    n = line.size ();
+    if (i == n || line.compare (i, std::string::npos, "---") == 0
+        || line.compare (i, std::string::npos, "...") == 0)
+      continue;
+    if (line[i] == '-' && (i + 1 == n || line[i + 1] == ' '))
+      continue;
+    if (g_ascii_isalpha (line[i]) || line[i] == '_') {
+      size_t k = i;
+      while (k < n && (g_ascii_isalnum (line[k]) || line[k] == '_' || line[k] == '-'))
+        k++;
+      if (k < n && line[k] == ':' && (k + 1 == n || line[k + 1] == ' '))
+        continue;
+    }
+    ok = TRUE;
+    for (size_t k = i; k < n && ok; k++)
+      ok = strchr ("0123456789+-.eE, \t[]", line[k]) != NULL;
+    if (ok)
+      continue;
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+        "%s:%d: not a line of an OpenCV YAML calibration file (\"KEY: VALUE\", \"- VALUE\" or "
+        "numbers)", path, line_no);
+    return FALSE;
+  }
+  return TRUE;
+}
+
 gboolean
 tp_camera_load (const char *path, TpCamera *cam, GError **error)
 {
@@ -250,6 +334,10 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
       g_free (contents);
       return FALSE;
     }
+    if (!check_yaml_lines (path, contents, length, error)) {
+      g_free (contents);
+      return FALSE;
+    }
     try {
       Source src = { path, contents, length };
       cv::FileStorage fs (std::string (contents, length),
@@ -263,6 +351,10 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
           "%s: not an OpenCV calibration file (%s); YAML files must start with %%YAML:1.0",
           path, e.err.c_str ());
+    } catch (const std::exception &e) {
+      /* OpenCV's parsers also throw std::length_error and the like on some inputs. */
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+          "%s: not an OpenCV calibration file (%s)", path, e.what ());
     }
     g_free (contents);
     return ok;
