@@ -185,13 +185,6 @@ tp_quad_center (const double corners[4][2], double center[2])
   return TRUE;
 }
 
-/* TRUE when @p lies within the hull of the pixel centres. */
-static inline gboolean
-point_in_plane (const Plane *im, const double p[2])
-{
-  return p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= im->width - 1 && p[1] <= im->height - 1;
-}
-
 /* Ideal pixels -> image pixels (adds @cam's distortion). @ideal may alias @image. */
 static void
 ideal_to_image (const TpCamera *cam, const double *ideal, int n, double *image)
