@@ -418,9 +418,11 @@ test_load_errors (void **state)
     { "garbage.yml", 0, "this is : not [ yaml {\n", "not an OpenCV calibration file" },
     { "no-header.yml", 0, K_OK D_OK SIZE_OK, "not an OpenCV calibration file" },
     { "binary.yml", 0, "\x7f\x45\x4c\x46\x02\x01\x01\xff\xfe\n", "not an OpenCV calibration file" },
-    { "cut.json", 0, "{ \"image_width\": 1280,\n", "not an OpenCV calibration file" },
-    { "cut.xml", 0, "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>12</imag",
-      "not an OpenCV calibration file" },
+    { "cut.json", 2, "{ \"image_width\": 1280,\n", "not a complete JSON object" },
+    { "cut.xml", 2, "<?xml version=\"1.0\"?>\n<opencv_storage><image_width>12</imag",
+      "not well-formed XML" },
+    /* Found by fuzzing: OpenCV's XML parser read a NULL pointer on this one. */
+    { "crash.xml", 1, "<?xml version=", "not well-formed XML" },
     { "list.yml", 0, YAML_HEAD "- 1\n- 2\n", "not an OpenCV calibration file" },
     /* The file cut at a NUL byte used to load as what came before it. */
     { "nul.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n",

@@ -299,6 +299,82 @@ check_yaml_lines (const char *path, const char *text, gsize length, GError **err
   return TRUE;
 }
 
+/* OpenCV's XML parser reads past the end of some truncated files (tests/fuzz/regressions/
+ * fuzz-camera: "<?xml version=" is a NULL read in FileStorage's constructor), so XML must be
+ * well-formed first: GLib's GMarkup, which is strict, checks it and names the line. */
+static gboolean
+check_xml (const char *path, const char *text, gsize length, GError **error)
+{
+  GMarkupParser parser = { };
+  GMarkupParseContext *ctx;
+  GError *local = NULL;
+  gsize i = 0;
+  gboolean ok;
+
+  while (i < length && g_ascii_isspace (text[i]))
+    i++;
+  if (i == length || text[i] != '<')
+    return TRUE;
+  ctx = g_markup_parse_context_new (&parser, (GMarkupParseFlags) 0, NULL, NULL);
+  ok = g_markup_parse_context_parse (ctx, text, (gssize) length, &local)
+      && g_markup_parse_context_end_parse (ctx, &local);
+  if (!ok) {
+    int line = 0, column = 0;
+    g_markup_parse_context_get_position (ctx, &line, &column);
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+        "%s:%d: not well-formed XML (%s)", path, MAX (line, 1), local->message);
+    g_error_free (local);
+  }
+  g_markup_parse_context_free (ctx);
+  return ok;
+}
+
+/* JSON, likewise, must at least close what it opens: braces and brackets outside strings
+ * balanced and every string terminated, before OpenCV's parser sees it. */
+static gboolean
+check_json (const char *path, const char *text, gsize length, GError **error)
+{
+  std::string open;
+  gboolean in_string = FALSE;
+  int line = 1;
+  gsize i = 0;
+
+  while (i < length && g_ascii_isspace (text[i]))
+    i++;
+  if (i == length || text[i] != '{')
+    return TRUE;
+  for (; i < length; i++) {
+    char c = text[i];
+    if (c == '\n')
+      line++;
+    if (in_string) {
+      if (c == '\\')
+        i++;
+      else if (c == '"')
+        in_string = FALSE;
+      else if (c == '\n')
+        break;
+      continue;
+    }
+    if (c == '"')
+      in_string = TRUE;
+    else if (c == '{' || c == '[')
+      open.push_back (c == '{' ? '}' : ']');
+    else if (c == '}' || c == ']') {
+      if (open.empty () || open.back () != c)
+        break;
+      open.pop_back ();
+    }
+  }
+  if (i == length && !in_string && open.empty ())
+    return TRUE;
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+      "%s:%d: not a complete JSON object (%s)", path, line,
+      in_string ? "unterminated string" : open.empty () ? "unbalanced bracket"
+      : "unclosed brace or bracket");
+  return FALSE;
+}
+
 gboolean
 tp_camera_load (const char *path, TpCamera *cam, GError **error)
 {
@@ -334,7 +410,8 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
       g_free (contents);
       return FALSE;
     }
-    if (!check_yaml_lines (path, contents, length, error)) {
+    if (!check_yaml_lines (path, contents, length, error)
+        || !check_xml (path, contents, length, error) || !check_json (path, contents, length, error)) {
       g_free (contents);
       return FALSE;
     }
