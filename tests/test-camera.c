@@ -423,7 +423,8 @@ test_load_errors (void **state)
       "not well-formed XML" },
     /* Found by fuzzing: OpenCV's XML parser read a NULL pointer on this one. */
     { "crash.xml", 1, "<?xml version=", "not well-formed XML" },
-    { "list.yml", 0, YAML_HEAD "- 1\n- 2\n", "not an OpenCV calibration file" },
+    { "list.yml", 3, YAML_HEAD "- 1\n- 2\n", "not an OpenCV YAML calibration file: a block "
+      "sequence" },
     /* The file cut at a NUL byte used to load as what came before it. */
     { "nul.yml", 10, YAML_HEAD K_OK SIZE_OK "distortion_coefficients: !!opencv-matrix\n  rows: 1\n",
       "NUL byte at column 12: not a text file" },
@@ -459,9 +460,16 @@ test_load_errors (void **state)
       "    \"data\": [ 1000, 0, 640, 0, 1000, 480, 0, 0, 1 ] } }\n",
       "distortion_coefficients tau_y = -0.8 is beyond ±0.785398 rad (45 degrees)" },
     /* Found by fuzzing (tests/fuzz/regressions/fuzz-camera): OpenCV's YAML parser never
-     * returned on this one; it is refused before OpenCV sees it. */
-    { "hang.yml", 2, "%YAML:1.\n t:2\na---\n ",
-      "not a line of an OpenCV YAML calibration file" },
+     * returned on these; they are refused before OpenCV sees them. */
+    { "hang.yml", 2, "%YAML:1.\n t:2\na---\n ", "not an OpenCV YAML calibration file: "
+      "inconsistent indentation" },
+    { "hang2.yml", 5, "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n   rows: 3\n -  -matrix\n"
+      "   rows: 3\ndata: [ 0., 0. ]\n", "not an OpenCV YAML calibration file: inconsistent "
+      "indentation" },
+    { "open.yml", 3, "%YAML:1.0\nimage_width: 1280\ncamera_matrix: !!opencv-matrix\n",
+      "not an OpenCV YAML calibration file: a mapping opened by the last line has no entry" },
+    { "bracket.yml", 4, "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n  rows: 3\n  data: [ 1, 2,\n",
+      "not an OpenCV YAML calibration file: a '[' never closed" },
     /* OpenCV would allocate rows × cols before it reads the data. */
     { "huge-rows.xml", 3, "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix "
       "type_id=\"opencv-matrix\"><rows>4000000000</rows><cols>3</cols><dt>d</dt>"

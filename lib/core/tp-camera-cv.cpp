@@ -13,6 +13,7 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include "tp-cxx-guard.h"
@@ -239,64 +240,141 @@ read_camera (const cv::FileStorage &fs, const Source &src, TpCamera *cam, GError
 }
 
 /* OpenCV's YAML parser has inputs it never returns from (tests/fuzz/regressions/fuzz-camera:
- * "%YAML:1.\n t:2\na---\n " spins forever in FileStorage's constructor). Calibration files are
- * regular, so YAML is held to their shape first: after the %YAML line, each line (comments
- * and trailing blanks dropped) is blank, "---" or "...", "KEY:" or "KEY: VALUE" with an
- * identifier KEY, "- VALUE", or numbers, commas and brackets (a matrix's data continued).
- * Other formats pass unchanged. FALSE with an error naming the line. */
+ * "%YAML:1.\n t:2\na---\n " and others that mix block items and mappings spin forever in
+ * FileStorage's constructor). Calibration files are regular, so YAML is held to their shape
+ * first (comments and trailing blanks dropped, blank lines skipped):
+ *   - the first line is the %YAML directive; "---" and "..." may follow on their own;
+ *   - every other line is "KEY:" or "KEY: VALUE" with an identifier KEY, VALUE a number, a word,
+ *     a "string" closed on the line, a !!tag, or a flow sequence "[ ... ]", which may go on over
+ *     the next lines (numbers and commas) until its "]";
+ *   - a line ending in "KEY:" or "KEY: !!tag" opens a mapping: the next line is indented more;
+ *     every other line is indented like one of the mappings it is in.
+ * Block sequences ("- item") and flow mappings do not occur in calibration files and are
+ * refused. Other formats pass unchanged. FALSE with an error naming the line. */
 static gboolean
 check_yaml_lines (const char *path, const char *text, gsize length, GError **error)
 {
-  int line_no = 0;
-  const char *p = text, *end = text + length;
+  std::vector<size_t> levels;   /* indentation of the open mappings, innermost last */
+  gboolean opener = FALSE;      /* the previous line opened a mapping */
+  int line_no = 0, brackets = 0;
+  const char *p = text, *end = text + length, *why = NULL;
 
   if (length < 5 || memcmp (text, "%YAML", 5) != 0)
     return TRUE;
-  while (p < end) {
+  levels.push_back (0);
+  while (p < end && why == NULL) {
     const char *eol = (const char *) memchr (p, '\n', (size_t) (end - p));
     std::string line (p, eol ? (size_t) (eol - p) : (size_t) (end - p));
-    size_t i = 0, n;
-    gboolean ok;
+    size_t i = 0, n, k;
 
     p = eol ? eol + 1 : end;
     line_no++;
     if (line_no == 1)
       continue;   /* the %YAML directive */
-    /* A comment starts at a '#' at the start or after a blank (outside quotes: values with
-     * '#' are not in calibration files). */
-    for (size_t k = 0; k < line.size (); k++)
-      if (line[k] == '#' && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
-        line.resize (k);
+    /* A comment starts at a '#' at the start or after a blank, outside a string. */
+    for (size_t c = 0, in_string = 0; c < line.size (); c++) {
+      if (line[c] == '"')
+        in_string = !in_string;
+      if (!in_string && line[c] == '#' && (c == 0 || line[c - 1] == ' ' || line[c - 1] == '\t')) {
+        line.resize (c);
         break;
       }
+    }
     while (!line.empty () && (line.back () == ' ' || line.back () == '\t' || line.back () == '\r'))
       line.pop_back ();
-    while (i < line.size () && (line[i] == ' ' || line[i] == '\t'))
+    while (i < line.size () && line[i] == ' ')
       i++;
     n = line.size ();
-    if (i == n || line.compare (i, std::string::npos, "---") == 0
-        || line.compare (i, std::string::npos, "...") == 0)
+    if (i == n)
       continue;
-    if (line[i] == '-' && (i + 1 == n || line[i + 1] == ' '))
+    if (brackets > 0) {
+      /* A flow sequence going on: numbers, commas, its end. */
+      for (k = i; k < n && why == NULL; k++) {
+        if (line[k] == '[')
+          brackets++;
+        else if (line[k] == ']')
+          brackets--;
+        else if (strchr ("0123456789+-.eE, \t", line[k]) == NULL)
+          why = "a matrix's data goes on with something else than numbers";
+        if (brackets < 0)
+          why = "unbalanced ']'";
+      }
       continue;
-    if (g_ascii_isalpha (line[i]) || line[i] == '_') {
-      size_t k = i;
-      while (k < n && (g_ascii_isalnum (line[k]) || line[k] == '_' || line[k] == '-'))
-        k++;
-      if (k < n && line[k] == ':' && (k + 1 == n || line[k + 1] == ' '))
-        continue;
     }
-    ok = TRUE;
-    for (size_t k = i; k < n && ok; k++)
-      ok = strchr ("0123456789+-.eE, \t[]", line[k]) != NULL;
-    if (ok)
+    if (line.compare (i, std::string::npos, "---") == 0
+        || line.compare (i, std::string::npos, "...") == 0) {
+      if (levels.size () > 1 || i > 0)
+        why = "a document marker inside a mapping";
       continue;
-    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
-        "%s:%d: not a line of an OpenCV YAML calibration file (\"KEY: VALUE\", \"- VALUE\" or "
-        "numbers)", path, line_no);
-    return FALSE;
+    }
+    /* Indentation: deeper after an opener, else one of the open mappings'. */
+    if (opener) {
+      if (i <= levels.back ()) {
+        why = "a mapping opened by the line before has no indented entry";
+        break;
+      }
+      levels.push_back (i);
+    } else {
+      while (levels.size () > 1 && levels.back () > i)
+        levels.pop_back ();
+      if (levels.back () != i) {
+        why = "inconsistent indentation";
+        break;
+      }
+    }
+    opener = FALSE;
+    if (!(g_ascii_isalpha (line[i]) || line[i] == '_')) {
+      why = line[i] == '-' ? "a block sequence (\"- item\"), which calibration files do not have"
+          : "not \"KEY: VALUE\"";
+      break;
+    }
+    for (k = i; k < n && (g_ascii_isalnum (line[k]) || line[k] == '_' || line[k] == '-'); k++)
+      ;
+    if (k == n || line[k] != ':' || (k + 1 < n && line[k + 1] != ' ')) {
+      why = "not \"KEY: VALUE\"";
+      break;
+    }
+    for (k++; k < n && line[k] == ' '; k++)
+      ;
+    if (k == n)
+      opener = TRUE;
+    else if (line[k] == '!' && k + 1 < n && line[k + 1] == '!') {
+      for (k += 2; k < n && (g_ascii_isalnum (line[k]) || line[k] == '-' || line[k] == '_'); k++)
+        ;
+      if (k != n)
+        why = "a !!tag followed by a value";
+      opener = TRUE;
+    } else if (line[k] == '"') {
+      size_t close = line.find ('"', k + 1);
+      if (close == std::string::npos || close + 1 != n)
+        why = "an unterminated string";
+    } else if (line[k] == '[') {
+      for (; k < n && why == NULL; k++) {
+        if (line[k] == '[')
+          brackets++;
+        else if (line[k] == ']')
+          brackets--;
+        else if (strchr ("0123456789+-.eE, \t", line[k]) == NULL)
+          why = "a matrix's data with something else than numbers";
+        if (brackets < 0)
+          why = "unbalanced ']'";
+      }
+    } else {
+      for (; k < n && (g_ascii_isalnum (line[k]) || strchr ("+-._", line[k]) != NULL); k++)
+        ;
+      if (k != n)
+        why = "a value that is not a number, a word, a \"string\" or [ numbers ]";
+    }
   }
-  return TRUE;
+  if (why == NULL && brackets > 0)
+    why = "a '[' never closed";
+  if (why == NULL && opener)
+    why = "a mapping opened by the last line has no entry";
+  if (why == NULL)
+    return TRUE;
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
+      "%s:%d: not an OpenCV YAML calibration file: %s", path, line_no, why);
+  return FALSE;
 }
 
 /* OpenCV's XML parser reads past the end of some truncated files (tests/fuzz/regressions/
