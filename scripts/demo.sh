@@ -26,12 +26,12 @@ for cfg in "joint sqpnp" "per-tag apriltag"; do
   mode=$1 solver=$2
   csv=$out/poses-$mode-$solver.csv
   echo
-  echo "== pipeline: mode=$mode solver=$solver, quad-decimate=2"
+  echo "== pipeline: mode=$mode solver=$solver, apriltagdetect's defaults (auto decimation, all cores)"
   run gst-launch-1.0 -q \
     multifilesrc location="$out/frame-%05d.png" index=0 stop-index=$((frames - 1)) \
       caps="image/png,framerate=10/1" \
     ! pngdec ! video/x-raw,format=GRAY8 \
-    ! apriltagdetect quad-decimate=2 nthreads=2 \
+    ! apriltagdetect \
     ! pnp tag-lut="$here/data/h811.lut" camera="$here/data/h811-camera.yml" mode=$mode solver=$solver \
     ! madfuse \
     ! posesink location="$csv"
