@@ -16,7 +16,8 @@ tp_link_args = ['-Wl,--version-script=' + tp_version_script]
 core_inc = include_directories('core')
 tp_internal = static_library('tagpose-internal',
   files('internal/tp-family.c',    # libapriltag's families by name
-    'internal/tp-maths.c'),        # eigen, Horn, quad homography, median, ... (one of each)
+    'internal/tp-maths.c',         # eigen, Horn, quad homography, median, ... (one of each)
+    'internal/tp-text.c'),         # checks on text files the loaders share (NUL bytes)
   include_directories : [internal_inc, core_inc],   # tp-maths.h uses TpPose (a type only)
   dependencies : [glib_dep, apriltag_dep, m_dep],
   pic : true,

@@ -16,7 +16,7 @@
 #include <tagpose/tp-h811.h>
 #include <tagpose/tp-pose.h>
 
-/* |a - b| <= tol for doubles (cmocka 1.1's assert_float_equal works in float). */
+/* |a - b| <= tol for doubles (cmocka 1.1's float comparison would round them to float). */
 
 /* A deterministic uniform number in [lo, hi). */
 static double

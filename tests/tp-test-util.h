@@ -10,7 +10,7 @@
 #define TP_TEST_HANG_GUARD_S 600
 
 /* Fails the running cmocka test unless |@a - @b| <= @tol, comparing as doubles (cmocka 1.1's
- * assert_float_equal casts to float and also passes within FLT_EPSILON relative). A NaN on
+ * cmocka 1.1's float assertion casts to float and also passes within FLT_EPSILON relative). A NaN on
  * either side fails; equal infinities pass. The failure names both expressions and values
  * (%.17g), the difference, the tolerance, and the caller's file and line. */
 #define assert_double_near(a, b, tol) \

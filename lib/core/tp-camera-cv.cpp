@@ -17,6 +17,7 @@
 
 #include <opencv2/core.hpp>
 #include "tp-cxx-guard.h"
+#include "tp-text.h"
 
 static const int allowed_n_dist[] = { 0, 4, 5, 8, 12, 14 };
 
@@ -251,6 +252,22 @@ read_camera (const cv::FileStorage &fs, const Source &src, TpCamera *cam, GError
  *     every other line is indented like one of the mappings it is in.
  * Block sequences ("- item") and flow mappings do not occur in calibration files and are
  * refused. Other formats pass unchanged. FALSE with an error naming the line. */
+/* Scans a flow sequence of numbers from @line[@k] on, counting its brackets in @brackets:
+ * NULL, or why the line is not one. */
+static const char *
+scan_flow_sequence (const std::string &line, size_t k, int *brackets)
+{
+  for (; k < line.size (); k++) {
+    if (line[k] == '[')
+      (*brackets)++;
+    else if (line[k] == ']' && --(*brackets) < 0)
+      return "unbalanced ']'";
+    else if (line[k] != ']' && strchr ("0123456789+-.eE, \t", line[k]) == NULL)
+      return "a matrix's data with something else than numbers";
+  }
+  return NULL;
+}
+
 static gboolean
 check_yaml_lines (const char *path, const char *text, gsize length, GError **error)
 {
@@ -289,16 +306,7 @@ check_yaml_lines (const char *path, const char *text, gsize length, GError **err
       continue;
     if (brackets > 0) {
       /* A flow sequence going on: numbers, commas, its end. */
-      for (k = i; k < n && why == NULL; k++) {
-        if (line[k] == '[')
-          brackets++;
-        else if (line[k] == ']')
-          brackets--;
-        else if (strchr ("0123456789+-.eE, \t", line[k]) == NULL)
-          why = "a matrix's data goes on with something else than numbers";
-        if (brackets < 0)
-          why = "unbalanced ']'";
-      }
+      why = scan_flow_sequence (line, i, &brackets);
       continue;
     }
     if (line.compare (i, std::string::npos, "---") == 0
@@ -349,16 +357,7 @@ check_yaml_lines (const char *path, const char *text, gsize length, GError **err
       if (close == std::string::npos || close + 1 != n)
         why = "an unterminated string";
     } else if (line[k] == '[') {
-      for (; k < n && why == NULL; k++) {
-        if (line[k] == '[')
-          brackets++;
-        else if (line[k] == ']')
-          brackets--;
-        else if (strchr ("0123456789+-.eE, \t", line[k]) == NULL)
-          why = "a matrix's data with something else than numbers";
-        if (brackets < 0)
-          why = "unbalanced ']'";
-      }
+      why = scan_flow_sequence (line, k, &brackets);
     } else {
       for (; k < n && (g_ascii_isalnum (line[k]) || strchr ("+-._", line[k]) != NULL); k++)
         ;
@@ -459,7 +458,7 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
   return tp_cxx_guard (path, error, [&] () -> gboolean {
     GError *file_error = NULL;
     char *contents = NULL;
-    const char *nul;
+    int line, column;
     gsize length = 0;
     gboolean ok = FALSE;
 
@@ -475,14 +474,7 @@ tp_camera_load (const char *path, TpCamera *cam, GError **error)
       return FALSE;
     }
     /* FileStorage would stop at a NUL and read only what comes before it. */
-    nul = (const char *) memchr (contents, '\0', length);
-    if (nul != NULL) {
-      int line = 1, column = 1;
-      for (const char *p = contents; p < nul; p++, column++)
-        if (*p == '\n') {
-          line++;
-          column = 0;
-        }
+    if (!tp_text_has_no_nul (contents, length, &line, &column)) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_PARSE,
           "%s:%d: NUL byte at column %d: not a text file", path, line, column);
       g_free (contents);

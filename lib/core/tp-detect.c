@@ -414,6 +414,10 @@ pool_bloom (const TpDetector *det, GArray *dets)
           : mean + (d->bloom_px - mean) * spread / (spread + d->bloom_sigma_px * d->bloom_sigma_px);
     else
       pooled = mean;
+    if (pooled == own) {
+      d->bloom_px = pooled;   /* the corners already carry it */
+      continue;
+    }
     memcpy (corners, d->corners, sizeof corners);
     if (!tp_refine_move_edges (corners, det->params.camera, pooled - own)
         || !tp_quad_homography ((const double (*)[2]) corners, H)

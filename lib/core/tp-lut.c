@@ -4,6 +4,7 @@
 #include <tagpose/tp-error.h>
 #include "tp-family.h"
 #include "tp-maths.h"
+#include "tp-text.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -634,27 +635,18 @@ tp_lut_load (const char *path, GError **error)
 {
   GError *file_error = NULL;
   Loader ld = { .path = path };
-  char *contents, *line, *next, *nul;
+  char *contents, *line, *next;
   gboolean have_magic = FALSE, ok = TRUE;
   gsize length;
+  int column;
 
   if (!g_file_get_contents (path, &contents, &length, &file_error)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_IO, "%s", file_error->message);
     g_error_free (file_error);
     return NULL;
   }
-  /* The line parser stops at a NUL: everything after it would be silently ignored. */
-  nul = memchr (contents, '\0', length);
-  if (nul != NULL) {
-    const char *line_start = contents;
-    ld.line = 1;
-    for (const char *p = contents; p < nul; p++)
-      if (*p == '\n') {
-        ld.line++;
-        line_start = p + 1;
-      }
-    parse_error (&ld, error, "NUL byte at column %d: not a text file",
-        (int) (nul - line_start) + 1);
+  if (!tp_text_has_no_nul (contents, length, &ld.line, &column)) {
+    parse_error (&ld, error, "NUL byte at column %d: not a text file", column);
     g_free (contents);
     return NULL;
   }

@@ -3,6 +3,7 @@
 #define G_LOG_DOMAIN "tagpose"
 
 #include <tagpose/tp-posecsv.h>
+#include "tp-text.h"
 #include <tagpose/tp-error.h>
 
 #include <errno.h>
@@ -286,19 +287,14 @@ parse_row (const ParsePos *pos, char *line, TpPoseRow *row, GError **error)
 static gboolean
 check_no_nul (const char *path, const char *contents, gsize len, GError **error)
 {
-  const char *nul = memchr (contents, '\0', len);
+  int line, column;
   ParsePos pos = { path, 1 };
-  const char *line_start = contents;
 
-  if (nul == NULL)
+  if (tp_text_has_no_nul (contents, len, &line, &column))
     return TRUE;
-  for (const char *c = contents; c < nul; c++)
-    if (*c == '\n') {
-      pos.line++;
-      line_start = c + 1;
-    }
-  return parse_fail (&pos, error, "NUL byte at column %" G_GSIZE_FORMAT
-      " (a damaged file, or not a pose table)", (gsize) (nul - line_start) + 1);
+  pos.line = line;
+  return parse_fail (&pos, error, "NUL byte at column %d (a damaged file, or not a pose table)",
+      column);
 }
 
 /* Under TP_POSE_CSV_LOAD_UNIQUE_FRAMES: frame -> line of its row. The keys point into

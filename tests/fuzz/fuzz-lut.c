@@ -85,11 +85,7 @@ LLVMFuzzerTestOneInput (const uint8_t *data, size_t size)
   tp_fuzz_file_set (&input, data, size);
   lut = tp_lut_load (input.path, &error);
   if (lut == NULL) {
-    tp_fuzz_check (error != NULL, "NULL without an error");
-    tp_fuzz_check (g_str_has_prefix (error->message, input.path)
-        && error->message[strlen (input.path)] == ':',
-        "the error does not start with the file: %s", error->message);
-    g_error_free (error);
+    tp_fuzz_check_load_error (error, input.path);
     return 0;
   }
   tp_fuzz_check (error == NULL, "a LUT and an error");

@@ -39,6 +39,17 @@ __ubsan_default_options (void)
     } \
   } while (0)
 
+/* A loader that returned nothing must have set @error, and its message must start with
+ * "PATH:" (the file, then the line where it has one). Frees @error. */
+#define tp_fuzz_check_load_error(error, path) \
+  do { \
+    tp_fuzz_check ((error) != NULL, "NULL without an error"); \
+    tp_fuzz_check (g_str_has_prefix ((error)->message, (path)) \
+        && (error)->message[strlen (path)] == ':', \
+        "the error does not start with the file: %s", (error)->message); \
+    g_clear_error (&(error)); \
+  } while (0)
+
 /* A memory file (memfd) with a path the parsers can open: /proc/self/fd/N. Reused for every
  * input, so no file system is touched. */
 typedef struct {
