@@ -86,7 +86,7 @@ direct_detect (const TpDetectorParams *p, const guint8 *img, apriltag_detector_t
   apriltag_detector_add_family_bits (td, fam, p->max_hamming);
   td->quad_decimate = p->quad_decimate;
   td->quad_sigma = p->quad_sigma;
-  td->nthreads = tp_detector_threads (p);
+  td->nthreads = p->nthreads > 0 ? p->nthreads : 1;   /* as tp_detector does */
   td->refine_edges = p->refine_edges;
   td->decode_sharpening = p->decode_sharpening;
   zarray_t *found = apriltag_detector_detect (td, &im);

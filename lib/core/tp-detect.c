@@ -173,7 +173,10 @@ static void
 apply_numeric_params (apriltag_detector_t *td, const TpDetectorParams *p)
 {
   td->quad_decimate = p->quad_decimate > 0.0 ? (float) p->quad_decimate : 1.0f;
-  td->nthreads = tp_detector_threads (p);
+  /* libapriltag 3.3's parallel union-find races (AprilRobotics/apriltag#387; it crashed test
+   * runs here now and then): its search keeps one thread unless nthreads asks for more. The
+   * corner fits, ours, use all cores. */
+  td->nthreads = p->nthreads > 0 ? p->nthreads : 1;
   td->quad_sigma = (float) p->quad_sigma;
   td->refine_edges = p->refine_edges;
   td->decode_sharpening = p->decode_sharpening;

@@ -34,8 +34,9 @@ typedef struct {
                               * TP_DETECT_AUTO_MODULE_PX, at most TP_DETECT_AUTO_MAX_QD; without
                               * tags, coarse to fine until some are found */
   int nthreads;              /* NT: threads of libapriltag's search and of the per-tag corner
-                                fits, 0 = one per core (g_get_num_processors), up to
-                                TP_DETECT_MAX_THREADS */
+                                fits, up to TP_DETECT_MAX_THREADS; 0 (the default) = the corner
+                                fits on one thread per core, libapriltag's search on one (its
+                                parallel union-find races, AprilRobotics/apriltag#387) */
   double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
   gboolean refine_edges;     /* snap quad edges to strong gradients */
   double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
@@ -63,7 +64,7 @@ typedef struct {
 #define TP_DETECT_AUTO_MODULE_PX 4.0
 #define TP_DETECT_AUTO_MAX_QD 16.0
 
-/* The threads @p asks for: nthreads, or the machine's cores for 0. */
+/* The threads of the corner fits @p asks for: nthreads, or the machine's cores for 0. */
 TP_API int tp_detector_threads (const TpDetectorParams *p);
 
 /* Half-width of the band around a tag's quad edges whose clipped pixels
