@@ -251,6 +251,22 @@ test_euler_order (void **state)
   assert_true (mat_max_diff (R, p.R, 9) < 1e-15);
 }
 
+/* Differences of angles wrap into (−180, 180]: both ends, whole turns, small ones. */
+static void
+test_angle_wrap (void **state)
+{
+  const double cases[][2] = {
+    { 0.0, 0.0 }, { 0.5, 0.5 }, { -0.5, -0.5 }, { 180.0, 180.0 }, { -180.0, 180.0 },
+    { 190.0, -170.0 }, { -190.0, 170.0 }, { 359.5, -0.5 }, { 540.0, 180.0 }, { -540.0, 180.0 },
+    { 720.25, 0.25 }, { -179.75, -179.75 },
+  };
+  for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
+    double got = tp_angle_wrap_deg (cases[i][0]);
+    if (!(fabs (got - cases[i][1]) <= 1e-12))
+      fail_msg ("wrap %.17g: %.17g, expected %.17g", cases[i][0], got, cases[i][1]);
+  }
+}
+
 static void
 test_euler_round_trip (void **state)
 {
@@ -467,6 +483,7 @@ main (void)
     cmocka_unit_test (test_rvec_near_pi),
     cmocka_unit_test (test_known_axes),
     cmocka_unit_test (test_euler_order),
+    cmocka_unit_test (test_angle_wrap),
     cmocka_unit_test (test_euler_round_trip),
     cmocka_unit_test (test_euler_gimbal_lock),
     cmocka_unit_test (test_compose_invert),

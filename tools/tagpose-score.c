@@ -30,17 +30,6 @@ static GOptionEntry entries[] = {
   { NULL }
 };
 
-/* Wraps an angle difference in degrees to (-180, 180]. */
-static double
-wrap_deg (double d)
-{
-  d = fmod (d, 360.0);
-  if (d > 180.0)
-    d -= 360.0;
-  else if (d <= -180.0)
-    d += 360.0;
-  return d;
-}
 
 /* Loads the pose table @path (frames unique); a dropped torn last line is reported on
  * stderr. NULL with @error set on bad input. */
@@ -120,7 +109,7 @@ main (int argc, char **argv)
     tp_pose_to_xyz_euler_deg (&t->pose, tt, te);
     for (int k = 0; k < 3; k++) {
       e[k] = (mt[k] - tt[k]) * um;
-      e[3 + k] = wrap_deg (me[k] - te[k]);
+      e[3 + k] = tp_angle_wrap_deg (me[k] - te[k]);
     }
     for (int k = 0; k < 6; k++) {
       max_err[k] = MAX (max_err[k], fabs (e[k]));

@@ -130,7 +130,7 @@ tp_pose_covariance (const TpCamera *cam, const TpPose *pose, const double *obj, 
   } else {
     /* M = Σ_b J_bᵀ·C_b·J_b over the blocks (rows 2bm .. 2bm + 2m − 1 of J). */
     int w = 2 * m;
-    double *CJ = g_new (double, 6 * w), *CJ_abs = g_new (double, 6 * w);
+    double *CJ = g_new (double, 12 * w), *CJ_abs = CJ + 6 * w;   /* one block for both */
     for (int b = 0; b < n_blocks; b++) {
       const double *C = point_cov + (gsize) b * w * w, *Jb = J + (gsize) 6 * w * b;
       for (int r = 0; r < w; r++)
@@ -155,7 +155,6 @@ tp_pose_covariance (const TpCamera *cam, const TpPose *pose, const double *obj, 
         }
     }
     g_free (CJ);
-    g_free (CJ_abs);
   }
   if (shared != NULL) {
     double g[6] = { 0 };

@@ -258,6 +258,17 @@ tp_pose_from_xyz_euler_deg (double x, double y, double z,
   out->t[2] = z;
 }
 
+double
+tp_angle_wrap_deg (double deg)
+{
+  deg = fmod (deg, 360.0);
+  if (deg > 180.0)
+    deg -= 360.0;
+  else if (deg <= -180.0)
+    deg += 360.0;
+  return deg;
+}
+
 void
 tp_pose_to_xyz_euler_deg (const TpPose *p, double xyz[3], double euler_deg[3])
 {

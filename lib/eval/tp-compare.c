@@ -29,17 +29,6 @@ unwrap_deg (double v, double near)
   return v + 360.0 * round ((near - v) / 360.0);
 }
 
-/* @d wrapped into (−180, 180]. */
-static double
-wrap_deg (double d)
-{
-  d = fmod (d, 360.0);
-  if (d > 180.0)
-    d -= 360.0;
-  else if (d <= -180.0)
-    d += 360.0;
-  return d;
-}
 
 /* ---- streams ------------------------------------------------------------------------------ */
 
@@ -767,7 +756,7 @@ tp_compare_align (const TpCompareStream *measured, const TpCompareStream *mechan
     for (int ax = 0; ax < N_AXES; ax++) {
       double m = measured->value[N_AXES * i + ax];
       a->measured[N_AXES * n + ax] = m;
-      a->delta[N_AXES * n + ax] = is_rotation (ax) ? wrap_deg (m - mv[ax]) : m - mv[ax];
+      a->delta[N_AXES * n + ax] = is_rotation (ax) ? tp_angle_wrap_deg (m - mv[ax]) : m - mv[ax];
     }
     n++;
   }

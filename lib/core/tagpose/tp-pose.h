@@ -69,6 +69,9 @@ TP_API void tp_pose_from_xyz_euler_deg (double x, double y, double z,
 /* Splits a pose into x, y, z and rx, ry, rz in degrees (R = Rz·Ry·Rx). Any output may be NULL. */
 TP_API void tp_pose_to_xyz_euler_deg (const TpPose *p, double xyz[3], double euler_deg[3]);
 
+/* An angle (or a difference of two) in degrees wrapped into (−180, 180]. */
+TP_API double tp_angle_wrap_deg (double deg);
+
 /* The six pose parameters, in the order of a pose option "X,Y,Z,RX,RY,RZ" and of the posesink
  * CSV: x, y, z (length unit) and the Euler angles rx, ry, rz (degrees at the interfaces,
  * R = Rz·Ry·Rx). The one axis enum of all tagpose libraries (trajectories, staircases;
