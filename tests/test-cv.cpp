@@ -90,9 +90,11 @@ same_cov (gboolean has_a, const double a[TP_COV_SIZE], const tagpose::Pose &b)
 constexpr int W = 480, H = 400;
 constexpr int N_FRAMES = 3;
 constexpr int MISSING_ID = 4;    // rendered, not in the LUT the solves get
+constexpr int MOVED_ID = 6;      // in moved_lut_path MOVED_MM off where it was rendered
+constexpr double MOVED_MM = 0.004;
 
 struct Scene {
-  std::string dir, lut_path, camera_path;
+  std::string dir, lut_path, moved_lut_path, camera_path;
   std::vector<cv::Mat> frames;   // CV_8UC1, continuous
   TpCamera cam;
 };
@@ -108,6 +110,7 @@ make_scene ()
   scene.dir = dir;
   g_free (dir);
   scene.lut_path = scene.dir + "/array.lut";
+  scene.moved_lut_path = scene.dir + "/moved.lut";
   scene.camera_path = scene.dir + "/camera.yml";
 
   /* A lens with distortion, so that both the corner fit and the solves use it. */
@@ -118,17 +121,24 @@ make_scene ()
   CHECK (tp_camera_save (&scene.cam, scene.camera_path.c_str (), &error));
 
   /* The rendered array: 3×3 tags of 2.4 mm, 1.3 mm apart (the H-811's). The solved one: the
-   * same without MISSING_ID, with unequal weights (for weighting lut). */
+   * same without MISSING_ID, with unequal weights (for weighting lut); and that with MOVED_ID
+   * moved, a tag for the joint solve's rejection. */
   TpLut *full = tp_lut_new_grid ("tag36h11", "mm", 3, 3, 2.4, 1.3, 0, &error);
   CHECK (full != NULL);
-  TpLut *lut = tp_lut_new ("tag36h11", "mm", &error);
-  CHECK (lut != NULL);
-  for (guint i = 0; i < tp_lut_size (full); i++) {
-    const TpLutTag *t = tp_lut_get (full, i);
-    if (t->id != MISSING_ID)
-      CHECK (tp_lut_add_tag (lut, t->id, t->size, &t->tag_in_array, 1.0 + 0.25 * t->id, &error));
+  for (int moved = 0; moved < 2; moved++) {
+    TpLut *lut = tp_lut_new ("tag36h11", "mm", &error);
+    CHECK (lut != NULL);
+    for (guint i = 0; i < tp_lut_size (full); i++) {
+      const TpLutTag *t = tp_lut_get (full, i);
+      TpPose where = t->tag_in_array;
+      if (moved && t->id == MOVED_ID)
+        where.t[0] += MOVED_MM;
+      if (t->id != MISSING_ID)
+        CHECK (tp_lut_add_tag (lut, t->id, t->size, &where, 1.0 + 0.25 * t->id, &error));
+    }
+    CHECK (tp_lut_save (lut, (moved ? scene.moved_lut_path : scene.lut_path).c_str (), &error));
+    tp_lut_free (lut);
   }
-  CHECK (tp_lut_save (lut, scene.lut_path.c_str (), &error));
 
   TpRenderParams rp;
   tp_render_params_init (&rp);
@@ -146,7 +156,6 @@ make_scene ()
     scene.frames.push_back (img);
   }
   g_rand_free (rng);
-  tp_lut_free (lut);
   tp_lut_free (full);
 }
 
@@ -159,14 +168,16 @@ struct ElementFrame {
   std::vector<TagposeTagPose> tag_poses;
 };
 
-/* Runs the frames through apriltagdetect ! pnp @pnp_props ! madfuse @madfuse_props. */
+/* Runs the frames through apriltagdetect ! pnp tag-lut=@lut_path @pnp_props ! madfuse
+ * @madfuse_props. */
 std::vector<ElementFrame>
-run_elements (const std::string &pnp_props, const std::string &madfuse_props)
+run_elements (const std::string &lut_path, const std::string &pnp_props,
+    const std::string &madfuse_props)
 {
   std::ostringstream desc;
   desc << "appsrc name=src format=time max-bytes=0 caps=video/x-raw,format=GRAY8,width=" << W
        << ",height=" << H << ",framerate=10/1 ! apriltagdetect ! pnp tag-lut=\""
-       << scene.lut_path << "\" camera=\"" << scene.camera_path << "\" " << pnp_props
+       << lut_path << "\" camera=\"" << scene.camera_path << "\" " << pnp_props
        << " ! madfuse " << madfuse_props << " ! appsink name=sink sync=false";
   GError *error = NULL;
   GstElement *pipe = gst_parse_launch (desc.str ().c_str (), &error);
@@ -177,7 +188,7 @@ run_elements (const std::string &pnp_props, const std::string &madfuse_props)
   std::vector<ElementFrame> out;
   std::string problem;
   /* The one warning the LUT without MISSING_ID must bring, once. */
-  const std::string expected = "Detected tag ids not in the tag LUT " + scene.lut_path + ": "
+  const std::string expected = "Detected tag ids not in the tag LUT " + lut_path + ": "
       + std::to_string (MISSING_ID) + " (1 detection so far)";
   int n_expected = 0;
 
@@ -266,6 +277,7 @@ check_tags_equal (const std::vector<TagposeTag> &want, const std::vector<tagpose
 struct Config {
   std::string name;
   std::string pnp_props, madfuse_props;
+  bool moved_lut = false;   // solve with scene.moved_lut_path
   tagpose::EstimateParams params;
   int window;
 };
@@ -273,9 +285,10 @@ struct Config {
 void
 check_config (const Config &cfg)
 {
-  std::vector<ElementFrame> el = run_elements (cfg.pnp_props, cfg.madfuse_props);
+  const std::string &lut_path = cfg.moved_lut ? scene.moved_lut_path : scene.lut_path;
+  std::vector<ElementFrame> el = run_elements (lut_path, cfg.pnp_props, cfg.madfuse_props);
   tagpose::Camera cam = tagpose::Camera::load (scene.camera_path);
-  tagpose::Array array = tagpose::Array::load (scene.lut_path);
+  tagpose::Array array = tagpose::Array::load (lut_path);
   tagpose::Detector::Params dp;
   dp.camera = cam;   // pnp's camera, which apriltagdetect takes from it
   tagpose::Detector det (dp);
@@ -346,7 +359,7 @@ check_config (const Config &cfg)
   else
     std::printf ("; %d tags rejected", n_joint_rejected);
   std::printf ("\n");
-  /* reject-px below the corners' noise: the joint solve's rejection is compared too. */
+  /* reject-px below MOVED_ID's misfit: the joint solve's rejection is compared too. */
   if (cfg.params.mode == tagpose::Mode::Joint && cfg.params.reject_px < 0.1)
     CHECK_AT (n_joint_rejected > 0, cfg.name);
   /* Every configuration gives poses, but min-tags some frames but not all. */
@@ -400,7 +413,8 @@ test_equal_to_elements ()
   c.pnp_props = "solver=iterative mode=joint reject-px=0.05 max-rms-px=5";
   c.madfuse_props = "window=3";
   c.window = 3;
-  c.name = "iterative joint, reject-px 0.05, max-rms-px 5, window 3";
+  c.moved_lut = true;
+  c.name = "iterative joint, reject-px 0.05, max-rms-px 5, window 3, tag 6 moved 4 um";
   configs.push_back (c);
 
   for (const Config &cfg : configs)

@@ -260,7 +260,9 @@ test_stride (void **state)
 /* ---- border ------------------------------------------------------------------------------ */
 
 /* A tag cut by the left image edge: libapriltag still decodes it but fits its cut side to the
- * edge, corners pixels off; the detector drops and counts it. */
+ * edge, corners pixels off; the detector drops and counts it. (Decoded with libapriltag's
+ * refine_edges, which runs when the corners are not fitted: from its unrefined quad it does not
+ * decode this tag.) */
 static void
 test_border_drop (void **state)
 {
@@ -274,6 +276,7 @@ test_border_drop (void **state)
 
   tp_detector_params_init (&p);
   p.quad_decimate = 1;
+  p.refine_corners = FALSE;
   render_tags ("tag36h11", 2, -14.75, img, IMG_W);
   true_corners (3, -14.75, want);
   assert_true (want[0][0] < -4);   /* corner 0 lies off the image */

@@ -707,6 +707,10 @@ test_bad_input (void **state)
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
       &bad, TAGPOSE_ERROR_INVALID_ARG);
   bad = rp;
+  bad.max_halfwidth_px = TP_REFINE_MAX_HALFWIDTH_PX + 0.5;
+  expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
+      &bad, TAGPOSE_ERROR_INVALID_ARG);
+  bad = rp;
   bad.end_modules = 4.0;
   expect_refine_error (sc.img, cam.width, cam.height, cam.width, (const double (*)[2]) quad,
       &bad, TAGPOSE_ERROR_INVALID_ARG);

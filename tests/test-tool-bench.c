@@ -82,7 +82,7 @@ test_smallest_run (void **state)
   char *camera = write_small_camera (dir, 4);
   char *camera_arg = g_strconcat ("--camera=", camera, NULL);
   const char *args[] = { "--frames=2", "--moving-frames=3", "--qd=2", "--soak-frames=4",
-    "--solver=epnp", "--mode=per-tag", camera_arg, NULL };
+    "--solver=epnp", "--mode=per-tag", "--min-seconds=0", camera_arg, NULL };
   const char *const sequences[] = { "static", "moving" };
   const char *const configs[] = { "apriltag-qd2", "qd2", "auto", "defaults", "qd2-nt1" };
   char *out = NULL, *err = NULL;
@@ -100,6 +100,8 @@ test_smallest_run (void **state)
   assert_string_equal (lines[i], "rendering 2 static and 3 moving frames 612x512 ...");
   assert_true (++i < n && g_str_has_prefix (lines[i], "static: random poses"));
   assert_true (++i < n && g_str_has_prefix (lines[i], "pnp solver=epnp mode=per-tag; nthreads 0"));
+  assert_true (++i < n && g_str_has_prefix (lines[i], "library and pipeline: steady state (the "
+          "first frame left out) over whole passes of each sequence for at least 0 s"));
   assert_true (++i < n);
   char **fields = g_regex_split_simple ("\\s+", g_strstrip (lines[i]), 0, 0);
   assert_int_equal (g_strv_length (fields), G_N_ELEMENTS (columns));
@@ -131,8 +133,10 @@ test_smallest_run (void **state)
           assert_true (share <= 100.0);
           if (c != 3)
             assert_true (share == 0.0);
-        } else if (k == 9 || k == 10 || k == 11)
-          non_negative (cells[k], columns[k], lines[i]);   /* fusion, errors: may round to 0 */
+        } else if (k == 9 || k == 10 || k == 11 || (k == 6 && c == 3))
+          /* fusion, errors: may round to 0; the defaults' search: none when every frame after
+           * the first is tracked */
+          non_negative (cells[k], columns[k], lines[i]);
         else
           positive (cells[k], columns[k], lines[i]);
       }
@@ -174,6 +178,7 @@ test_bad_options (void **state)
     { { "--speed=0", NULL }, "--speed" },
     { { "--moving-frames=1", NULL }, "--moving-frames" },
     { { "--soak-frames=1", NULL }, "--soak-frames" },
+    { { "--min-seconds=-1", NULL }, "--min-seconds" },
     { { "--mode=both", NULL }, "--mode" },
     { { "--solver=none", NULL }, "--solver" },
     { { "--no-such-option", NULL }, "--no-such-option" },

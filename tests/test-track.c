@@ -180,15 +180,17 @@ pose_difference (const TpPose *a, const TpPose *b, double *dt_um, double *dr_deg
 /* ---- The same measurement ---------------------------------------------------------------- */
 
 /* Tracked corners are the full detection's: the same edge fit, seeded by the prediction instead
- * of libapriltag's quad, run until converged. Measured 2026-12 over a 12-frame sequence moving
- * 0.25 mm/frame and 0.4°/frame (noise 1 DN, gamma 0.5): corners within 4.8e-3 px (one tag of one
- * frame; the others within 1.2e-4 px: where an edge sample sits at the rejection limit the fit
- * has two nearby fixed points), joint poses within 0.17 µm and 4.2e-3°, and the corners' RMS
- * error against the truth 0.0119 px tracked, 0.0118 px detected (ratio 1.0019). */
-#define TRACK_SAME_CORNER_PX 0.01
-#define TRACK_SAME_POSE_UM 0.4
-#define TRACK_SAME_POSE_DEG 0.01
-#define TRACK_SAME_RMS_RATIO 1.005
+ * of libapriltag's quad (snapped to the edges), run until converged (no corner moves, or would
+ * move on the next pass, by 1e-5 px). Measured 2026-12 over a 12-frame sequence moving
+ * 0.25 mm/frame and 0.4°/frame (noise 1 DN, gamma 0.5): corners within 1.2e-5 px, joint poses
+ * within 3.7e-3 µm and 1.4e-5°, and the corners' RMS error against the truth the same to 3e-5
+ * (0.0118 px). (Before the fit's stop on the next pass's move and the edge search on
+ * libapriltag's unrefined quad: 4.8e-3 px, 0.17 µm, one tag's fit going to another nearby
+ * fixed point where an edge sample sat at the rejection limit.) */
+#define TRACK_SAME_CORNER_PX 3.6e-5
+#define TRACK_SAME_POSE_UM 0.011
+#define TRACK_SAME_POSE_DEG 4.2e-5
+#define TRACK_SAME_RMS_RATIO 1.0001
 #define N_MOVING 12
 
 /* The sequence through @lens (TRUE: k1 = −0.3 and decentring, the edges bowed; the detectors
@@ -279,11 +281,11 @@ test_same_as_detection (void **state)
 }
 
 /* Through a lens the prediction, the edge search and the id check work in undistorted pixels.
- * Measured 2026-12: corners within 4.8e-6 px, poses 1.3e-3 µm and 5e-6°, the RMS error against
- * the truth the same to 5e-6 (0.0118 px). */
-#define LENS_SAME_CORNER_PX 1.5e-5
-#define LENS_SAME_POSE_UM 4e-3
-#define LENS_SAME_POSE_DEG 1.5e-5
+ * Measured 2026-12: corners within 2.0e-5 px, poses 2.1e-3 µm and 1.3e-5°, the RMS error against
+ * the truth the same to 1e-5 (0.0118 px). */
+#define LENS_SAME_CORNER_PX 6e-5
+#define LENS_SAME_POSE_UM 6e-3
+#define LENS_SAME_POSE_DEG 3.9e-5
 #define LENS_SAME_RMS_RATIO 1.0001
 
 static void
@@ -302,8 +304,10 @@ test_same_through_lens (void **state)
  * lens); the tags are found again on the first frame that shows them. */
 #define PAPER_W 1224
 #define PAPER_H 1024
-/* Measured 2026-12: 9.6e-8 px between tracked and detected corners. */
-#define PAPER_SAME_CORNER_PX 2.5e-7
+/* Measured 2026-12: 7e-5 px between tracked and detected corners, 0.6 % of their noise (each fit
+ * stops when its next pass would move less than 1e-5 px; where the samples sit moves with the
+ * quad, so the fits seeded apart settle this far apart). */
+#define PAPER_SAME_CORNER_PX 2.1e-4
 
 static void
 test_paper_motion_jump_and_gap (void **state)
@@ -447,8 +451,8 @@ test_new_tag_found (void **state)
 /* ---- 16-bit frames ----------------------------------------------------------------------- */
 
 /* 12-bit frames (low contrast: 20 DN on the 8-bit scale) are tracked on their 16-bit samples,
- * with the corners of a full detection of the same frames. Measured 2026-12: within 1.3e-5 px. */
-#define U16_SAME_CORNER_PX 4e-5
+ * with the corners of a full detection of the same frames. Measured 2026-12: within 2.3e-5 px. */
+#define U16_SAME_CORNER_PX 6.9e-5
 
 static void
 test_u16_tracked (void **state)
@@ -500,8 +504,8 @@ test_u16_tracked (void **state)
 
 /* Every family tracking reads (a plain black border, the white ring around it): the second and
  * third frames of a slow motion are tracked, ids checked with no bit error, with the corners of
- * a full detection. Measured 2026-12: within 2.2e-6 .. 3.0e-6 px. */
-#define FAMILY_SAME_CORNER_PX 9e-6
+ * a full detection. Measured 2026-12: within 9.8e-6 (tag36h10) .. 5.0e-5 px (tag16h5). */
+#define FAMILY_SAME_CORNER_PX 1.5e-4
 static void
 test_families (void **state)
 {

@@ -40,6 +40,7 @@ static char *lut_path = NULL, *camera_path = NULL;
 static char *qd_list = NULL;
 static char *solver = NULL, *mode = NULL;
 static int seed = 1;
+static double min_seconds = 2.0;
 
 static GOptionEntry entries[] = {
   { "frames", 'n', 0, G_OPTION_ARG_INT, &n_static, "Frames of the static sequence (random poses), >= 2 (default 10)", "N" },
@@ -55,6 +56,7 @@ static GOptionEntry entries[] = {
   { "solver", 0, 0, G_OPTION_ARG_STRING, &solver, "pnp solver (default sqpnp)", "NAME" },
   { "mode", 0, 0, G_OPTION_ARG_STRING, &mode, "pnp mode: joint or per-tag (default joint)", "MODE" },
   { "seed", 0, 0, G_OPTION_ARG_INT, &seed, "Pose and noise seed (default 1)", "N" },
+  { "min-seconds", 0, 0, G_OPTION_ARG_DOUBLE, &min_seconds, "Each configuration runs whole passes over a sequence for at least this long, the pipeline as many; >= 0 (default 2)", "S" },
   { NULL }
 };
 
@@ -129,6 +131,7 @@ typedef struct {
 
 /* What one configuration measured. NaN: not measured. */
 typedef struct {
+  int passes;               /* over the sequence, by the library loop (the pipeline the same) */
   double tags_per_frame;
   double lib_fps, lib_cpu_ms, detect_ms, fit_ms, solve_ms, fuse_ms, err_xy_um, err_z_um;
   double tracked_share;     /* frames the library loop measured by tracking alone */
@@ -173,8 +176,10 @@ bench_apriltag (const Sequence *seq, const TpCamera *cam, double qd, int nt, Res
   r->detect_ms = 1e3 * dt / seq->n;
 }
 
-/* The library alone: detection, the pose (joint, or per tag then fused), its error. FALSE when
- * the detector cannot be made. */
+/* The library alone: detection, the pose (joint, or per tag then fused), its error, over whole
+ * passes of @seq until min_seconds have gone by (at least one). The speed is the steady state's:
+ * the first frame (the detector's threads made, a search from scratch) is timed apart, as the
+ * pipeline's is. FALSE when the detector cannot be made. */
 static gboolean
 bench_library (const Sequence *seq, const TpCamera *cam, const TpLut *lut, TpSolver solve_with,
     gboolean joint, const Config *cfg, Result *r)
@@ -207,15 +212,25 @@ bench_library (const Sequence *seq, const TpCamera *cam, const TpLut *lut, TpSol
   fp.cx = cam->K[2];
   fp.cy = cam->K[5];
 
-  t_all = now_s ();
-  c_all = cpu_s ();
-  for (int i = 0; i < seq->n; i++) {
+  double t_start = now_s ();
+  int n_frames = 0;
+  t_all = c_all = NAN;
+  for (int i = 0; i < seq->n || (i % seq->n != 0 || now_s () - t_start < min_seconds); i++) {
     TpDetectorStats st;
     TpPose pose;
     gboolean posed = FALSE;
     double t1, t2;
+    const int f = i % seq->n;
 
-    if (!tp_detector_detect (det, seq->frames[i], cam->width, cam->height, cam->width, dets,
+    if (i == 1) {
+      /* The steady state from here; the first frame's figures are dropped. */
+      t_all = now_s ();
+      c_all = cpu_s ();
+      search = fit = solve = fuse = sq_xy = sq_z = 0.0;
+      n_tags = n_posed = n_tracked = 0;
+    }
+    n_frames = i;
+    if (!tp_detector_detect (det, seq->frames[f], cam->width, cam->height, cam->width, dets,
             NULL, &error)) {
       g_printerr ("tagpose-bench: %s\n", error->message);
       g_clear_error (&error);
@@ -258,27 +273,29 @@ bench_library (const Sequence *seq, const TpCamera *cam, const TpLut *lut, TpSol
     solve += t2 - t1;
     fuse += now_s () - t2;
     if (posed) {
-      const double *t = pose.t, *w = seq->truth[i].t;
+      const double *t = pose.t, *w = seq->truth[f].t;
       n_posed++;
       sq_xy += (t[0] - w[0]) * (t[0] - w[0]) + (t[1] - w[1]) * (t[1] - w[1]);
       sq_z += (t[2] - w[2]) * (t[2] - w[2]);
     }
   }
+  /* n_frames: the frames after the first */
+  r->passes = (n_frames + 1) / seq->n;
   t_all = now_s () - t_all;
-  r->lib_cpu_ms = 1e3 * (cpu_s () - c_all) / seq->n;
-  r->lib_fps = seq->n / t_all;
-  r->tags_per_frame = (double) n_tags / seq->n;
-  r->tracked_share = (double) n_tracked / seq->n;
-  r->detect_ms = 1e3 * search / seq->n;
-  r->fit_ms = 1e3 * fit / seq->n;
-  r->solve_ms = 1e3 * solve / seq->n;
-  r->fuse_ms = 1e3 * fuse / seq->n;
+  r->lib_cpu_ms = 1e3 * (cpu_s () - c_all) / n_frames;
+  r->lib_fps = n_frames / t_all;
+  r->tags_per_frame = (double) n_tags / n_frames;
+  r->tracked_share = (double) n_tracked / n_frames;
+  r->detect_ms = 1e3 * search / n_frames;
+  r->fit_ms = 1e3 * fit / n_frames;
+  r->solve_ms = 1e3 * solve / n_frames;
+  r->fuse_ms = 1e3 * fuse / n_frames;
   /* LUT units are mm: µm. Per axis RMS (x and y pooled). */
   r->err_xy_um = n_posed > 0 ? 1e3 * sqrt (sq_xy / (2.0 * n_posed)) : NAN;
   r->err_z_um = n_posed > 0 ? 1e3 * sqrt (sq_z / n_posed) : NAN;
-  if (n_posed < seq->n)
+  if (n_posed < n_frames)
     g_printerr ("tagpose-bench: %s, %s: %d of %d frames without a pose\n", seq->name,
-        cfg->name, seq->n - n_posed, seq->n);
+        cfg->name, n_frames - n_posed, n_frames);
   g_free (tag_poses);
   g_array_unref (dets);
   tp_detector_free (det);
@@ -554,6 +571,10 @@ main (int argc, char **argv)
     g_printerr ("tagpose-bench: --nt must be 0..%d\n", TP_DETECT_MAX_THREADS);
     return 2;
   }
+  if (!(min_seconds >= 0.0 && min_seconds <= 3600.0)) {
+    g_printerr ("tagpose-bench: --min-seconds must be 0 .. 3600\n");
+    return 2;
+  }
   if (soak_frames < 0 || soak_frames == 1) {
     g_printerr ("tagpose-bench: --soak-frames must be 0 or >= 2\n");
     return 2;
@@ -625,6 +646,9 @@ main (int argc, char **argv)
         "noise 2 DN\n", amplitude, n_moving, speed_mm);
     g_print ("pnp solver=%s mode=%s; nthreads %d (%u cores); load average %.2f %.2f %.2f\n",
         solver, mode, nthreads, g_get_num_processors (), load[0], load[1], load[2]);
+    g_print ("library and pipeline: steady state (the first frame left out) over whole passes "
+        "of each sequence for at least %g s (the moving one is a sine period: its passes "
+        "join up); bare libapriltag: one pass\n", min_seconds);
   }
 
   /* The configurations: full detection at each QD, auto, the defaults, the former defaults. */
@@ -654,7 +678,8 @@ main (int argc, char **argv)
       const Config *cfg = &g_array_index (configs, Config, c);
       result_init (&r);
       if (!bench_library (&seqs[s], &cam, lut, solve_with, joint, cfg, &r)
-          || !bench_pipeline (&seqs[s], seqs[s].n, &cam, cfg, lut_path, camera_path, &r, NULL))
+          || !bench_pipeline (&seqs[s], r.passes * seqs[s].n, &cam, cfg, lut_path,
+              camera_path, &r, NULL))
         status = 1;
       print_row (&seqs[s], cfg->name, &r);
     }

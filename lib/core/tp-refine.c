@@ -33,6 +33,7 @@
 #include <tagpose/tp-refine.h>
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <tagpose/tp-error.h>
@@ -48,10 +49,12 @@
 
 #define MIN_MODULE_PX 2.5             /* below this the window (0.4 module) is under a pixel */
 #define WINDOW_MODULES 0.4            /* keeps the window off the next module edge */
+#define WINDOW_MAX_HALF 15            /* run steps: TP_REFINE_MAX_HALFWIDTH_PX · sqrt 2 */
 #define LEVEL_MODULES 0.5             /* levels around the middle of the border modules, */
 #define LEVEL_SPREAD_MODULES 0.3      /* over this much of them, */
 #define MAX_LEVEL_PAIRS 8             /* in at most this many points per sample and side */
 #define CONVERGED_PX 1e-4
+#define NEXT_MOVE_PX 1e-5             /* or the next pass would move less than this */
 #define EXTRA_PASSES TP_REFINE_EXTRA_PASSES
 #define SETTLED_FRACTION 0.05         /* settled: the last pass moved less than this of the window */
 #define SEED_MODULES TP_REFINE_SEED_MODULES
@@ -342,6 +345,9 @@ typedef struct {
   int n_half;
   int level_lo, level_step, n_pairs;
   gboolean level_on_flat; /* the level points lie where the profile is flat */
+  double point_weight[2 * WINDOW_MAX_HALF + 3];  /* [k + n_half + 1]: point k's weight in S, 1
+                                                    (0.5 at k = ±n_half, 0 beyond) */
+  gboolean noise;         /* fill the samples' noise weights */
 } RunShape;
 
 /* The farthest point of a run, in steps from its centre. */
@@ -360,16 +366,6 @@ pixel (const guint8 *base, gssize i, const gboolean wide)
   return wide ? (double) ((const guint16 *) (gconstpointer) base)[i] : (double) base[i];
 }
 
-/* The bilinear value at fractions @f along and @g across from pixel @p of @base. */
-G_ALWAYS_INLINE static inline double
-run_point (const guint8 *base, gssize p, gssize along, gssize across, double f, double g,
-    const gboolean wide)
-{
-  return (1.0 - f) * ((1.0 - g) * pixel (base, p, wide) + g * pixel (base, p + across, wide))
-      + f * ((1.0 - g) * pixel (base, p + along, wide)
-          + g * pixel (base, p + along + across, wide));
-}
-
 /* Reads the run at @c into @e: the window sum S, its rise R and the level means, in pixel
  * values. The bilinear weights are the same at every point of a run. FALSE when its pixels
  * leave the image. */
@@ -384,6 +380,7 @@ axis_run_any (const Plane *im, const double c[2], const RunShape *rs, EdgeSample
   const guint8 *base = im->data;
   double lo = c[rs->axis] - half, side = c[1 - rs->axis], f, g, col, sum = 0.0;
   double first = 0.0, last = 0.0, low_side = 0.0, high_side = 0.0;
+  double px[2][2 * WINDOW_MAX_HALF + 2];
   gssize q, r;
   int i0, j0;
 
@@ -399,12 +396,17 @@ axis_run_any (const Plane *im, const double c[2], const RunShape *rs, EdgeSample
    * q + (k + 1)·along and the same in the next row (or column). */
   q = (gssize) (i0 + half) * along + (gssize) j0 * across;
 
+  /* The window's columns j = -n .. n + 1 (two pixels each), read once for S, R and the noise. */
+  g_assert (n <= WINDOW_MAX_HALF);
   r = q - n * along;
-  col = (1.0 - g) * pixel (base, r, wide) + g * pixel (base, r + across, wide);
+  for (int j = 0; j <= 2 * n + 1; j++, r += along) {
+    px[0][j] = pixel (base, r, wide);
+    px[1][j] = pixel (base, r + across, wide);
+  }
+  col = (1.0 - g) * px[0][0] + g * px[1][0];
   for (int k = -n; k <= n; k++) {
     double next, v;
-    r += along;
-    next = (1.0 - g) * pixel (base, r, wide) + g * pixel (base, r + across, wide);
+    next = (1.0 - g) * px[0][k + n + 1] + g * px[1][k + n + 1];
     v = (1.0 - f) * col + f * next;
     sum += v;
     if (k == -n)
@@ -418,31 +420,44 @@ axis_run_any (const Plane *im, const double c[2], const RunShape *rs, EdgeSample
   /* The noise weights: point k is (1 − f)·column k + f·column k + 1 and S weighs the points
    * 1 (0.5 at either end), so column j carries a_j = (1 − f)·t_j + f·t_(j−1); a pixel at
    * either clip (0, the largest value) carries no noise. */
-  {
+  if (rs->noise) {
     const double top = wide ? 255.0 / im->scale : 255.0;
     double w0 = 0.0, w1 = 0.0, gg[2] = { (1.0 - g) * (1.0 - g), g * g };
-    r = q - n * along;
-    for (int j = -n; j <= n + 1; j++, r += along) {
-      double tj = j >= -n && j <= n ? (j == -n || j == n ? 0.5 : 1.0) : 0.0;
-      double tp = j - 1 >= -n && j - 1 <= n ? (j - 1 == -n || j - 1 == n ? 0.5 : 1.0) : 0.0;
-      double a = (1.0 - f) * tj + f * tp;
-      for (int side_k = 0; side_k < 2; side_k++) {
-        double v = pixel (base, r + side_k * across, wide);
-        if (v != 0.0 && v < top - 0.5) {
-          w0 += a * a * gg[side_k];
-          w1 += a * a * gg[side_k] * v * im->scale;   /* values in 8-bit DN, as the levels */
-        }
-      }
+    for (int j = -n; j <= n + 1; j++) {
+      const double tj = rs->point_weight[j + n + 1], tp = rs->point_weight[j + n];
+      double a = (1.0 - f) * tj + f * tp, a2 = a * a;
+      const double v0 = px[0][j + n], v1 = px[1][j + n];
+      /* branch-free: a pixel's share is 0 or 1 */
+      const double m0 = (double) (v0 != 0.0 && v0 < top - 0.5) * gg[0];
+      const double m1 = (double) (v1 != 0.0 && v1 < top - 0.5) * gg[1];
+      w0 += a2 * (m0 + m1);
+      w1 += a2 * (m0 * v0 + m1 * v1);
     }
     e->noise_w0 = w0;
-    e->noise_w1 = w1;
+    e->noise_w1 = w1 * im->scale;   /* values in 8-bit DN, as the levels */
     e->level_w = ((1.0 - f) * (1.0 - f) + f * f) * (gg[0] + gg[1]) / rs->n_pairs;
   }
 
-  for (int j = 0; j < rs->n_pairs; j++) {
-    int k = rs->level_lo + j * rs->level_step;
-    low_side += run_point (base, q - k * along, along, across, f, g, wide);
-    high_side += run_point (base, q + k * along, along, across, f, g, wide);
+  /* The level points' bilinear weights are the same at each: the four pixels' sums (whole
+   * numbers, exact) are weighted once. */
+  {
+    double lo_px[4] = { 0.0, 0.0, 0.0, 0.0 }, hi_px[4] = { 0.0, 0.0, 0.0, 0.0 };
+    for (int j = 0; j < rs->n_pairs; j++) {
+      const int k = rs->level_lo + j * rs->level_step;
+      const gssize pl = q - k * along, ph = q + k * along;
+      lo_px[0] += pixel (base, pl, wide);
+      lo_px[1] += pixel (base, pl + across, wide);
+      lo_px[2] += pixel (base, pl + along, wide);
+      lo_px[3] += pixel (base, pl + along + across, wide);
+      hi_px[0] += pixel (base, ph, wide);
+      hi_px[1] += pixel (base, ph + across, wide);
+      hi_px[2] += pixel (base, ph + along, wide);
+      hi_px[3] += pixel (base, ph + along + across, wide);
+    }
+    low_side = (1.0 - f) * ((1.0 - g) * lo_px[0] + g * lo_px[1])
+        + f * ((1.0 - g) * lo_px[2] + g * lo_px[3]);
+    high_side = (1.0 - f) * ((1.0 - g) * hi_px[0] + g * hi_px[1])
+        + f * ((1.0 - g) * hi_px[2] + g * hi_px[3]);
   }
   e->inner = (rs->sign > 0.0 ? low_side : high_side) / rs->n_pairs;
   e->outer = (rs->sign > 0.0 ? high_side : low_side) / rs->n_pairs;
@@ -490,10 +505,14 @@ typedef struct {
                               level gradients, DN per ideal px (4 values: inner x, y, outer x, y) */
 } Segment;
 
-/* Locates the boundary @seg of the ideal quad with homography @H. */
+/* Locates the boundary @seg of the ideal quad with homography @H; its noise (sample_var,
+ * end_cov; NaN otherwise) only with @noise, a third of the work: a pass whose fit cannot be the
+ * last goes without. On failure @misplaced (may be NULL) says whether the window may have
+ * missed the edge (too little contrast or rise, the samples off a line) rather than the edge
+ * being unusable wherever the window is (too short, modules too small, the image border). */
 static gboolean
 measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const Segment *seg,
-    EdgeFit *fit, GError **error)
+    gboolean noise, EdgeFit *fit, gboolean *misplaced, GError **error)
 {
   const double *T0 = seg->T0, *T1 = seg->T1;
   /* The square is centred on the origin: on a side, the outward normal is the sign of the
@@ -512,8 +531,11 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
   int n_samples = 0, n_keep = 0, i_sample = 0;
   EdgeSample *s;
   double *res;
-  gboolean *keep, ok = TRUE;
+  gboolean *keep, ok = TRUE, dummy;
 
+  if (misplaced == NULL)
+    misplaced = &dummy;
+  *misplaced = FALSE;
   /* Outward normal: away from the tag centre. */
   n[0] = d[1] / len;
   n[1] = -d[0] / len;
@@ -550,8 +572,11 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
   rs.sign = n[rs.axis] > 0.0 ? 1.0 : -1.0;
   across = fabs (n[rs.axis]);
   L = MIN (p->max_halfwidth_px, WINDOW_MODULES * module_px);
+  rs.noise = noise;
   rs.n_half = MAX (1, (int) floor (L / across));
   L = rs.n_half * across;
+  for (int k = -rs.n_half - 1; k <= rs.n_half + 1; k++)
+    rs.point_weight[k + rs.n_half + 1] = abs (k) < rs.n_half ? 1.0 : abs (k) == rs.n_half ? 0.5 : 0.0;
   {
     int lo = MAX ((int) ceil (p->max_halfwidth_px / across),
         (int) round ((LEVEL_MODULES - 0.5 * LEVEL_SPREAD_MODULES) * module_px / across));
@@ -635,6 +660,7 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
   /* Levels vary slowly along an edge (illumination): a straight-line fit of each side. The
    * fitted contrast must keep its sign and size all along (linear: check the ends), and the
    * window must hold a fair part of the step. */
+  *misplaced = TRUE;
   fit_levels (s, n_samples, FALSE, rs.level_on_flat, &in0, &in1);
   fit_levels (s, n_samples, TRUE, rs.level_on_flat, &out0, &out1);
   fit->contrast = fabs (0.5 * (out0 + out1) - 0.5 * (in0 + in1));
@@ -716,7 +742,10 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
   fit->n_used = n_keep;
   fit->n_rejected = n_samples - n_keep;
   fit->residual_rms_px = sqrt (sum_sq / n_keep);
-  {
+  fit->sample_var = NAN;
+  for (int j = 0; j < 3; j++)
+    fit->end_cov[j] = NAN;
+  if (noise) {
     /* The TLS line's offset at the centroid and its tilt are independent, of variances
      * σ²/n and σ²/Σs² (s along the line from the centroid, σ² from the residuals with n − 2
      * degrees of freedom); its offset at a point s along it is offset + s·tilt. The fitted
@@ -990,10 +1019,12 @@ remove_bloom (const Plane *im, const TpRefineParams *p, const EdgeFit outer_fits
         if (light != NULL)
           light_at (light, middle, TRUE, gradient);
         double moved = 0.0;
-        if (!measure_edge (im, p, H, &seg, &fit, NULL)) {
+        gboolean misplaced;
+        /* The first pass never ends the loop (below): it goes without the noise. */
+        if (!measure_edge (im, p, H, &seg, pass > 0, &fit, &misplaced, NULL)) {
           double shift;
           measured = FALSE;
-          if (pass > 0)
+          if (pass > 0 || !misplaced)
             break;
           /* the next start: +L, −L, +2L, −2L, ... from the first one */
           shift_index++;
@@ -1018,7 +1049,7 @@ remove_bloom (const Plane *im, const TpRefineParams *p, const EdgeFit outer_fits
           X[1] -= off * fit.line.n[1];
           moved = MAX (moved, fabs (off));
         }
-        if (moved < INNER_CONVERGED_PX)
+        if (moved < INNER_CONVERGED_PX && pass > 0)
           break;
       }
       if (!measured)
@@ -1084,7 +1115,8 @@ check_args (const void *data, int width, int height, int stride, int bytes_per_p
         "refine: 16-bit image data at an odd address");
     return FALSE;
   }
-  if (!(p->width_at_border >= 3.0 && p->max_halfwidth_px > 0.0 && p->sample_step_px > 0.0
+  if (!(p->width_at_border >= 3.0 && p->max_halfwidth_px > 0.0
+          && p->max_halfwidth_px <= TP_REFINE_MAX_HALFWIDTH_PX && p->sample_step_px > 0.0
           && p->end_modules >= 0.0 && p->end_modules <= 0.4 * p->width_at_border
           && p->min_contrast >= 0.0
           && p->max_passes >= 1)) {
@@ -1144,7 +1176,7 @@ refine_plane (const Plane *image, double corners[4][2], const TpRefineParams *pa
   const int width = im.width, height = im.height;
   TpRefineParams p;
   double quad[4][2], out[4][2], max_shift = 0.0, halfwidth = INFINITY, bloom = NAN;
-  double bloom_sigma = NAN, pp[2], last_moved = INFINITY;
+  double bloom_sigma = NAN, pp[2], last_moved = INFINITY, halfwidth_last = 0.0;
   TagLight light;
   EdgeFit fits[4];
   int pass, n_inner_used[4] = { 0 };
@@ -1190,7 +1222,9 @@ refine_plane (const Plane *image, double corners[4][2], const TpRefineParams *pa
       };
       if (lit)
         light_at (&light, middle, FALSE, gradient);
-      if (!measure_edge (&im, &p, H, &seg, &fits[e], error))
+      /* The loop never ends on the first pass (it ends lit, or after all of them): the
+       * others need the noise. */
+      if (!measure_edge (&im, &p, H, &seg, pass > 0, &fits[e], NULL, error))
         return FALSE;
     }
     for (int c = 0; c < 4; c++) {
@@ -1210,11 +1244,21 @@ refine_plane (const Plane *image, double corners[4][2], const TpRefineParams *pa
       }
     }
     memcpy (quad, next, sizeof (quad));
-    last_moved = moved;
-    if (moved < CONVERGED_PX && lit) {
+    /* Converged: this pass moved less than CONVERGED_PX, or the passes contract so fast that
+     * the next would move less than NEXT_MOVE_PX: each pass is a Newton step, its move about
+     * the last one's times their ratio (a pass held at the window tells nothing of that). On
+     * the paper's frames the second pass moves ~1e-3 px after a first of ~0.1 px, and the
+     * third, ~1e-5 px, is saved: a sixth of the fit's edge measurements. */
+    if (lit && (moved < CONVERGED_PX
+            || (last_moved < halfwidth_last && moved * moved < NEXT_MOVE_PX * last_moved))) {
+      last_moved = moved;
       pass++;
       break;
     }
+    last_moved = moved;
+    halfwidth_last = INFINITY;
+    for (int e = 0; e < 4; e++)
+      halfwidth_last = MIN (halfwidth_last, fits[e].halfwidth_px);
     if (pass + 1 >= p.max_passes && lit && moved < SETTLED_FRACTION * fits[0].halfwidth_px) {
       pass++;
       break;

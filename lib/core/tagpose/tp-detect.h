@@ -54,7 +54,9 @@ typedef struct {
                                 libapriltag's search on one (its parallel union-find races,
                                 AprilRobotics/apriltag#387) */
   double quad_sigma;         /* Gaussian blur (px) before quad search, 0 = none */
-  gboolean refine_edges;     /* snap quad edges to strong gradients */
+  gboolean refine_edges;     /* snap quad edges to strong gradients: libapriltag's search at
+                                full resolution, or with refine_corners tagpose's (the same job,
+                                faster) before the corner fit */
   double decode_sharpening;  /* sharpening of decoded images, libapriltag default 0.25 */
   int max_hamming;           /* corrected bit errors accepted, 0..3 (libapriltag's bits_corrected) */
   double min_margin;         /* detections below this decision margin are dropped */
@@ -123,7 +125,8 @@ typedef struct {
                              of the frame measured it */
   double bloom_sigma_px;  /* standard error of the tag's own measurement, px; NaN if none */
   float saturated_fraction; /* share of the pixels within TP_DETECT_SATURATION_BAND_PX of the
-                             quad's edges that are at 255 (the sensor or the 8 bits clipped;
+                             quad's edges (every other px along them) that are at 255 (the
+                             sensor or the 8 bits clipped;
                              16-bit frames: at 2^significant_bits − 1) */
   double edge_cov[4][3];  /* the edge fit's noise (TpRefineStats.edge_cov): per edge, the
                              variances of its line's offset at its two corners and their

@@ -39,7 +39,8 @@ typedef struct {
   double max_halfwidth_px;    /* how far the window may reach across the edge, px (also at
                                  most 0.4 module; whole pixels along the row or column), and
                                  how far the level reads keep from the module edges: should
-                                 cover the blur (>= ~3.5 sigma), default 3 */
+                                 cover the blur (>= ~3.5 sigma), default 3, at most
+                                 TP_REFINE_MAX_HALFWIDTH_PX */
   double sample_step_px;      /* spacing of the samples along an edge, px, > 0, default 1.5 */
   double end_modules;         /* length of each edge left out at either end (corner rounding),
                                  modules, 0..0.4 width_at_border, default 0.5 */
@@ -86,6 +87,9 @@ typedef struct {
 
 /* Passes beyond TpRefineParams.max_passes while the edges still move. */
 #define TP_REFINE_EXTRA_PASSES 6
+
+/* The largest TpRefineParams.max_halfwidth_px, px. */
+#define TP_REFINE_MAX_HALFWIDTH_PX 10.0
 /* The outer edges are found at most this many modules (and at least the window) from the
  * seed. */
 #define TP_REFINE_SEED_MODULES 0.3
