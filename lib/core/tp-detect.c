@@ -480,10 +480,11 @@ nearest_index (double x)
   return x < -0.5 ? -1 : (int) (x + 0.5);
 }
 
-/* The share of the pixels within TP_DETECT_SATURATION_BAND_PX of the quad's edges (sampled
- * every SATURATION_STEP_PX along each edge, whole px across, nearest pixel) that are at the
- * frame's maximum (255, or 2^bits − 1). */
-#define SATURATION_STEP_PX 2   /* a share: every other pixel along the edges tells it as well */
+/* The share of the pixels within TP_DETECT_SATURATION_BAND_PX of the quad's edges (sampled at
+ * whole px along each edge, at most SATURATION_POINTS of them, whole px across, nearest pixel)
+ * that are at the frame's maximum (255, or 2^bits − 1). */
+#define SATURATION_POINTS 128   /* per edge: a share, told as well by fewer (every px along
+                                   450 px edges took a tenth of the fit time) */
 
 G_ALWAYS_INLINE static inline float
 edge_saturation_any (const Frame *f, const double corners[4][2], const gboolean wide)
@@ -500,7 +501,8 @@ edge_saturation_any (const Frame *f, const double corners[4][2], const gboolean 
       continue;
     nrm[0] = d[1] / len;
     nrm[1] = -d[0] / len;
-    for (int i = 0; i <= (int) len; i += SATURATION_STEP_PX) {
+    const int step = MAX (1, (int) ceil (len / SATURATION_POINTS));
+    for (int i = 0; i <= (int) len; i += step) {
       const double x0 = a[0] + d[0] * i / len, y0 = a[1] + d[1] * i / len;
       for (int k = -TP_DETECT_SATURATION_BAND_PX; k <= TP_DETECT_SATURATION_BAND_PX; k++) {
         const double x = x0 + k * nrm[0], y = y0 + k * nrm[1];

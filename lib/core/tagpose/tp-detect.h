@@ -125,7 +125,7 @@ typedef struct {
                              of the frame measured it */
   double bloom_sigma_px;  /* standard error of the tag's own measurement, px; NaN if none */
   float saturated_fraction; /* share of the pixels within TP_DETECT_SATURATION_BAND_PX of the
-                             quad's edges (every other px along them) that are at 255 (the
+                             quad's edges (up to 128 places along each) that are at 255 (the
                              sensor or the 8 bits clipped;
                              16-bit frames: at 2^significant_bits − 1) */
   double edge_cov[4][3];  /* the edge fit's noise (TpRefineStats.edge_cov): per edge, the
