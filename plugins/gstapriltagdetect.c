@@ -801,7 +801,8 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           flags));
   g_object_class_install_property (gobject_class, PROP_REFINE_EDGES,
       g_param_spec_boolean ("refine-edges", "Refine edges",
-          "Snap quad edges to strong image gradients", defaults.refine_edges,
+          "Snap the quad's edges to the tag at full resolution before the corners are used "
+          "(tagpose's edge search with refine-corners, else libapriltag's)", defaults.refine_edges,
           flags));
   g_object_class_install_property (gobject_class, PROP_DECODE_SHARPENING,
       g_param_spec_double ("decode-sharpening", "Decode sharpening",
