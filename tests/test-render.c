@@ -514,6 +514,118 @@ expect_render_error (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
 
 /* The camera's response: full well and gamma map every linear level as documented, on a
  * uniform background (no edges, so no rounding of blurred values). */
+/* The left edge's bloom at the head-on pose (every row at one sub-pixel phase) under a
+ * smooth response (gamma 0.6 at exposure 1.15, no clipping), measured as left_edge_error does
+ * on 16-bit renders (no rounding to speak of), the levels normalised after the response; over
+ * @n_phases shifts of a tenth of a pixel: its mean and peak-to-peak, px. */
+static void
+phase_bloom (const TpLut *lut, const TpCamera *cam, int blur_cells, double *mean,
+    double *peak_to_peak)
+{
+  const double s = TAG_SIZE_MM / 2.0, m = TAG_SIZE_MM / 8.0, px_mm = HOME_Z_MM / FOCAL_PX;
+  const double ends[6] = { -s, -s + m, 0.0, -s, s - m, 0.0 };
+  guint16 *img = g_new (guint16, (gsize) cam->width * cam->height);
+  TpRenderParams p;
+  double lo, hi, lowest = INFINITY, highest = -INFINITY;
+  const int n_phases = 10;
+  GError *error = NULL;
+
+  tp_render_params_init (&p);
+  p.gamma = 0.6;
+  p.exposure = 1.15;
+  p.blur_cells = blur_cells;
+  lo = 65535.0 * pow (p.black * p.exposure / 255.0, p.gamma);
+  hi = 65535.0 * pow (p.white * p.exposure / 255.0, p.gamma);
+  *mean = 0.0;
+  for (int k = 0; k < n_phases; k++) {
+    TpPose pose;
+    double uv[4], sum = 0.0, d;
+    int n = 0;
+    tp_pose_from_xyz_euler_deg (k * 0.1 * px_mm, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0, &pose);
+    assert_true (tp_render_u16 (lut, cam, &pose, &p, 16, img, 2 * cam->width, &error));
+    g_assert_no_error (error);
+    tp_camera_project (cam, &pose, ends, 2, uv);
+    for (int v = (int) ceil (MIN (uv[1], uv[3])); v <= (int) floor (MAX (uv[1], uv[3])); v++) {
+      double f = (v - uv[1]) / (uv[3] - uv[1]), edge = uv[0] + f * (uv[2] - uv[0]), acc = 0.0;
+      int u0 = (int) floor (edge + 0.5) - 4;
+      for (int u = u0; u <= u0 + 8; u++)
+        acc += (img[v * cam->width + u] - lo) / (hi - lo);
+      sum += u0 - 0.5 + acc - edge;
+      n++;
+    }
+    assert_true (n > 30);
+    d = sum / n;
+    *mean += d / n_phases;
+    lowest = MIN (lowest, d);
+    highest = MAX (highest, d);
+  }
+  *peak_to_peak = highest - lowest;
+  g_free (img);
+}
+
+/* Where the blur is applied (blur_cells): on the pixel grid an edge's bloom under a smooth
+ * response depends on its sub-pixel phase; when cells are blurred before the pixels sum them,
+ * as in a camera, that dependence shrinks with the cells (scripts/bloom-phase.py: none in the
+ * limit). Measured 2026-12: peak-to-peak 0.0287 px on the pixel grid, 0.0058 px with 2 cells,
+ * 0.0018 px with 4; the mean bloom 0.194 px in all three (to 3e-4 px). Linear, 2 cells, the
+ * slanted edge of test_edge_position: mean error -9e-5 px, largest 0.0069 px. */
+#define PHASE_GRID_MIN_PX 0.02
+#define PHASE_CELLS2_MAX_PX 0.012
+#define PHASE_CELLS4_MAX_PX 0.0054
+#define PHASE_MEAN_AGREE_PX 1e-3
+#define CELLS_EDGE_MEAN_PX 3e-4
+#define CELLS_EDGE_MAX_PX 0.02
+
+static void
+test_blur_cells (void **state)
+{
+  TpLut *lut = h811_grid ();
+  TpRenderParams params;
+  TpCamera cam;
+  TpPose pose;
+  double mean[3], p2p[3], edge_mean, edge_max;
+  guint8 *a;
+  static const int cells[3] = { 1, 2, 4 };
+  GError *error = NULL;
+
+  small_camera (&cam, FALSE);
+  for (int i = 0; i < 3; i++) {
+    phase_bloom (lut, &cam, cells[i], &mean[i], &p2p[i]);
+    print_message ("blur_cells %d: bloom under gamma 0.6 %+.4f px, peak-to-peak over the phase "
+        "%.5f px\n", cells[i], mean[i], p2p[i]);
+  }
+  assert_true (p2p[0] >= PHASE_GRID_MIN_PX);
+  assert_true (p2p[1] <= PHASE_CELLS2_MAX_PX);
+  assert_true (p2p[2] <= PHASE_CELLS4_MAX_PX);
+  assert_true (fabs (mean[1] - mean[0]) <= PHASE_MEAN_AGREE_PX);
+  assert_true (fabs (mean[2] - mean[0]) <= PHASE_MEAN_AGREE_PX);
+
+  /* Linear: the blur is symmetric, the edge stays where it was projected (as on the pixel
+   * grid, test_edge_position). */
+  tp_render_params_init (&params);
+  params.blur_cells = 2;
+  tp_pose_from_xyz_euler_deg (0.123, -0.077, HOME_Z_MM, 4.0, 11.0, 3.0, &pose);
+  a = render (lut, &cam, &pose, &params);
+  edge_mean = left_edge_error (a, &cam, &pose, &params, &edge_max);
+  print_message ("linear, 2 cells: slanted edge mean %+.5f px, max %.5f px\n", edge_mean,
+      edge_max);
+  assert_true (fabs (edge_mean) <= CELLS_EDGE_MEAN_PX);
+  assert_true (edge_max <= CELLS_EDGE_MAX_PX);
+  g_free (a);
+
+  /* Out of range. */
+  for (int k = 0; k < 2; k++) {
+    guint8 *img = g_malloc (WIDTH * HEIGHT);
+    params.blur_cells = k == 0 ? 0 : TP_RENDER_MAX_BLUR_CELLS + 1;
+    assert_false (tp_render (lut, &cam, &pose, &params, img, WIDTH, &error));
+    g_assert_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG);
+    assert_non_null (strstr (error->message, "blur_cells"));
+    g_clear_error (&error);
+    g_free (img);
+  }
+  tp_lut_free (lut);
+}
+
 static void
 test_response (void **state)
 {
@@ -1176,6 +1288,7 @@ test_tool_bad_options (void **state)
   const char *const bad_glare[] = { "--out-dir", "/nonexistent", "--glare", "-0.1", NULL };
   const char *const bad_glare_sigma[] = { "--out-dir", "/nonexistent", "--glare-sigma", "0", NULL };
   const char *const bad_full_well[] = { "--out-dir", "/nonexistent", "--full-well", "-5", NULL };
+  const char *const bad_blur_cells[] = { "--out-dir", "/nonexistent", "--blur-cells", "5", NULL };
   const struct {
     const char *const *args;
     const char *option;
@@ -1183,6 +1296,7 @@ test_tool_bad_options (void **state)
     { no_out, "--out-dir" }, { bad_axis, "--staircase" }, { bad_pose, "--pose" },
     { bad_noise, "--noise" }, { bad_gamma, "--gamma" }, { bad_vignetting, "--vignetting" },
     { bad_glare, "--glare:" }, { bad_glare_sigma, "--glare-sigma" }, { bad_full_well, "--full-well" },
+    { bad_blur_cells, "--blur-cells" },
   };
 
   for (guint i = 0; i < G_N_ELEMENTS (cases); i++) {
@@ -1207,6 +1321,7 @@ main (void)
     cmocka_unit_test (test_noise_statistics),
     cmocka_unit_test (test_exposure),
     cmocka_unit_test (test_response),
+    cmocka_unit_test (test_blur_cells),
     cmocka_unit_test (test_vignetting_and_glare),
     cmocka_unit_test (test_bad_args),
     cmocka_unit_test (test_empty_lut),

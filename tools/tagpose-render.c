@@ -41,7 +41,7 @@ static double opt_random_xy = 5.0, opt_random_z = 2.0, opt_random_rxy = 5.0,
 /* Rendering options; main() starts them at tp_render_params_init's defaults. */
 static double opt_noise, opt_blur, opt_exposure, opt_white, opt_black, opt_background;
 static TpToolImaging opt_imaging;
-static int opt_supersample;
+static int opt_supersample, opt_blur_cells;
 static double opt_fps = NAN;   /* NaN: not given (10, or the mechanism model's) */
 static gboolean opt_quiet = FALSE;
 
@@ -94,6 +94,9 @@ static GOptionEntry entries[] = {
     "Level beyond the array's plate at exposure 1, DN (default 200)", "DN" },
   { "supersample", 0, 0, G_OPTION_ARG_INT, &opt_supersample,
     "Rays per axis in pixels where several surfaces meet (default 16)", "N" },
+  { "blur-cells", 0, 0, G_OPTION_ARG_INT, &opt_blur_cells,
+    "Blur N x N cells per pixel before the pixels sum them, as optics do (1 = blur the pixels, "
+    "default; up to 4)", "N" },
   { "fps", 0, 0, G_OPTION_ARG_DOUBLE, &opt_fps,
     "Frame rate for the timestamps in truth.csv (default 10, or the mechanism model's fps)",
     "FPS" },
@@ -132,6 +135,9 @@ check_options (GError **error)
     return FALSE;
   if (opt_supersample < 1)
     return tp_tool_bad_option (error, "--supersample", "must be >= 1 (got %d)", opt_supersample);
+  if (opt_blur_cells < 1 || opt_blur_cells > TP_RENDER_MAX_BLUR_CELLS)
+    return tp_tool_bad_option (error, "--blur-cells", "must be 1 .. %d (got %d)",
+        TP_RENDER_MAX_BLUR_CELLS, opt_blur_cells);
   if (!isnan (opt_fps) && !(opt_fps > 0.0 && isfinite (opt_fps)))
     return tp_tool_bad_option (error, "--fps", "must be > 0 (got %g)", opt_fps);
   return TRUE;
@@ -201,6 +207,7 @@ default_render_options (void)
   opt_black = p.black;
   opt_background = p.background;
   opt_supersample = p.supersample;
+  opt_blur_cells = p.blur_cells;
 }
 
 static void
@@ -212,6 +219,7 @@ render_params (TpRenderParams *p)
   p->black = opt_black;
   p->background = opt_background;
   p->supersample = opt_supersample;
+  p->blur_cells = opt_blur_cells;
   p->exposure = opt_exposure;
   p->noise_sigma = opt_noise;
   tp_tool_imaging_apply (&opt_imaging, p);

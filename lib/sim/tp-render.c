@@ -109,6 +109,7 @@ tp_render_params_init (TpRenderParams *p)
   p->glare_sigma_px = 50.0;
   p->full_well = 0.0;
   p->gamma = 1.0;
+  p->blur_cells = 1;
 }
 
 /* Chebyshev distance from (x, y) to a box, 0 inside. */
@@ -573,6 +574,22 @@ rasterise (const Scene *s, const TpCamera *cam, int supersample, float *img)
   g_free (uv);
 }
 
+/* @cam with @n × @n cells per pixel: cell (i, j) of pixel (u, v) is pixel (n·u + i, n·v + j),
+ * its centre at u − 1/2 + (i + 1/2)/n (pixel centres at integers), so K gains the factor n and
+ * the principal point n·c + (n − 1)/2. */
+static void
+fine_camera (const TpCamera *cam, int n, TpCamera *fine)
+{
+  *fine = *cam;
+  fine->width = n * cam->width;
+  fine->height = n * cam->height;
+  fine->K[0] = n * cam->K[0];
+  fine->K[1] = n * cam->K[1];
+  fine->K[2] = n * cam->K[2] + 0.5 * (n - 1);
+  fine->K[4] = n * cam->K[4];
+  fine->K[5] = n * cam->K[5] + 0.5 * (n - 1);
+}
+
 /* Separable Gaussian blur of @img in place, borders clamped. */
 static void
 gaussian_blur (float *img, int w, int h, double sigma)
@@ -807,6 +824,11 @@ check_args (const TpLut *lut, const TpCamera *cam, const TpPose *pose,
         stride, cam->width);
     return FALSE;
   }
+  if (p->blur_cells < 1 || p->blur_cells > TP_RENDER_MAX_BLUR_CELLS) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
+        "render: blur_cells must be 1 .. %d (got %d)", TP_RENDER_MAX_BLUR_CELLS, p->blur_cells);
+    return FALSE;
+  }
   if (p->supersample < 1) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG,
         "render: supersample must be >= 1 (got %d)", p->supersample);
@@ -905,11 +927,39 @@ render_any (const TpLut *lut, const TpCamera *cam, const TpPose *array_in_camera
   scene.background = (float) params->background;
 
   img = g_new (float, (gsize) cam->width * cam->height);
-  rasterise (&scene, cam, params->supersample, img);
-  if (params->vignetting > 0.0)
-    apply_vignetting (img, cam, params->vignetting);
-  if (params->blur_sigma_px > 0.0)
-    gaussian_blur (img, cam->width, cam->height, params->blur_sigma_px);
+  if (params->blur_cells > 1) {
+    /* The optics first: cells, their blur, then the pixels' sums. */
+    const int n = params->blur_cells;
+    TpCamera fine;
+    Scene fine_scene = { 0 };
+    float *cells;
+    fine_camera (cam, n, &fine);
+    build_scene (&fine_scene, lut, &fine, array_in_camera, family, levels);
+    fine_scene.white = scene.white;
+    fine_scene.background = scene.background;
+    cells = g_new (float, (gsize) fine.width * fine.height);
+    rasterise (&fine_scene, &fine, params->supersample, cells);
+    if (params->vignetting > 0.0)
+      apply_vignetting (cells, &fine, params->vignetting);
+    if (params->blur_sigma_px > 0.0)
+      gaussian_blur (cells, fine.width, fine.height, n * params->blur_sigma_px);
+    for (int v = 0; v < cam->height; v++)
+      for (int u = 0; u < cam->width; u++) {
+        double sum = 0.0;
+        for (int j = 0; j < n; j++)
+          for (int i = 0; i < n; i++)
+            sum += cells[(gsize) (n * v + j) * fine.width + n * u + i];
+        img[(gsize) v * cam->width + u] = (float) (sum / (n * n));
+      }
+    g_free (cells);
+    free_scene (&fine_scene);
+  } else {
+    rasterise (&scene, cam, params->supersample, img);
+    if (params->vignetting > 0.0)
+      apply_vignetting (img, cam, params->vignetting);
+    if (params->blur_sigma_px > 0.0)
+      gaussian_blur (img, cam->width, cam->height, params->blur_sigma_px);
+  }
   if (params->glare > 0.0)
     apply_glare (img, cam->width, cam->height, params->glare, params->glare_sigma_px);
   quantise (img, cam->width, cam->height, params, bits, out, stride);

@@ -37,7 +37,19 @@ typedef struct {
                              0 = none (only the 8-bit range clips), default 0 */
   double gamma;           /* encoding exponent: out = 255·(linear/255)^gamma, > 0, default 1
                              (0.45 .. 0.5 as many UVC and GigE cameras deliver) */
+  int blur_cells;         /* where the blur is applied: 1 (default) blurs the pixels' area
+                             coverage on the pixel grid; N (2 .. TP_RENDER_MAX_BLUR_CELLS)
+                             renders N × N cells per pixel, blurs them and then sums each
+                             pixel's cells, as a camera's optics blur the light before its
+                             pixels integrate it (on the pixel grid a gamma-encoded edge's
+                             bloom depends on its sub-pixel phase: 0.029 px peak-to-peak at
+                             gamma 0.6, 0.006 px with 2 cells, 0.002 px with 4; a clipped
+                             edge's keeps the share a camera has too). N² times the
+                             rasterising, N³ the blur, N² the memory. */
 } TpRenderParams;
+
+/* The largest TpRenderParams.blur_cells. */
+#define TP_RENDER_MAX_BLUR_CELLS 4
 
 /* Fills @p with the defaults above: an ideal linear camera with 0.8 px of blur. */
 TP_API void tp_render_params_init (TpRenderParams *p);
