@@ -293,13 +293,13 @@ test_other_family (void **state)
   tp_lut_free (lut);
 }
 
-/* Measures the left edge of the black square of the centre tag row by row: the integral of
- * the normalised intensity across a window around the edge is the edge's position (exact
- * for a step, and for a symmetrically blurred step when the window is centred on the edge).
- * Compares with the projected edge line; returns the mean error, *max_err the largest. */
+/* Measures the left edge of the black square of the centre tag row by row in @level (the
+ * image normalised: 0 black, 1 white): the integral of the normalised intensity across a
+ * window around the edge is the edge's position (exact for a step, and for a symmetrically
+ * blurred step when the window is centred on the edge). Compares with the projected edge
+ * line; returns the mean error, *max_err the largest. */
 static double
-left_edge_error (const guint8 *img, const TpCamera *cam, const TpPose *pose,
-    const TpRenderParams *p, double *max_err)
+left_edge_rows (const double *level, const TpCamera *cam, const TpPose *pose, double *max_err)
 {
   const double s = TAG_SIZE_MM / 2.0, m = TAG_SIZE_MM / 8.0;
   /* The edge between the white ring and the black border, away from the tag's corners. */
@@ -315,7 +315,7 @@ left_edge_error (const guint8 *img, const TpCamera *cam, const TpPose *pose,
     int u0 = (int) floor (edge + 0.5) - 4, u1 = u0 + 8;   /* 9 px, edge within 0.5 px of centre */
     double acc = 0.0, measured;
     for (int u = u0; u <= u1; u++)
-      acc += (img[v * cam->width + u] - p->black) / (p->white - p->black);
+      acc += level[v * cam->width + u];
     measured = u0 - 0.5 + acc;
     sum += measured - edge;
     *max_err = MAX (*max_err, fabs (measured - edge));
@@ -323,6 +323,20 @@ left_edge_error (const guint8 *img, const TpCamera *cam, const TpPose *pose,
   }
   assert_true (n > 30);
   return sum / n;
+}
+
+/* left_edge_rows() of an 8-bit render with the levels of @p. */
+static double
+left_edge_error (const guint8 *img, const TpCamera *cam, const TpPose *pose,
+    const TpRenderParams *p, double *max_err)
+{
+  double *level = g_new (double, (gsize) cam->width * cam->height), err;
+
+  for (int i = 0; i < cam->width * cam->height; i++)
+    level[i] = (img[i] - p->black) / (p->white - p->black);
+  err = left_edge_rows (level, cam, pose, max_err);
+  g_free (level);
+  return err;
 }
 
 static void
@@ -522,9 +536,10 @@ static void
 phase_bloom (const TpLut *lut, const TpCamera *cam, int blur_cells, double *mean,
     double *peak_to_peak)
 {
-  const double s = TAG_SIZE_MM / 2.0, m = TAG_SIZE_MM / 8.0, px_mm = HOME_Z_MM / FOCAL_PX;
-  const double ends[6] = { -s, -s + m, 0.0, -s, s - m, 0.0 };
-  guint16 *img = g_new (guint16, (gsize) cam->width * cam->height);
+  const double px_mm = HOME_Z_MM / FOCAL_PX;
+  const gsize n_px = (gsize) cam->width * cam->height;
+  guint16 *img = g_new (guint16, n_px);
+  double *level = g_new (double, n_px);
   TpRenderParams p;
   double lo, hi, lowest = INFINITY, highest = -INFINITY;
   const int n_phases = 10;
@@ -539,28 +554,20 @@ phase_bloom (const TpLut *lut, const TpCamera *cam, int blur_cells, double *mean
   *mean = 0.0;
   for (int k = 0; k < n_phases; k++) {
     TpPose pose;
-    double uv[4], sum = 0.0, d;
-    int n = 0;
+    double d, largest;
     tp_pose_from_xyz_euler_deg (k * 0.1 * px_mm, 0.0, HOME_Z_MM, 0.0, 0.0, 0.0, &pose);
     assert_true (tp_render_u16 (lut, cam, &pose, &p, 16, img, 2 * cam->width, &error));
     g_assert_no_error (error);
-    tp_camera_project (cam, &pose, ends, 2, uv);
-    for (int v = (int) ceil (MIN (uv[1], uv[3])); v <= (int) floor (MAX (uv[1], uv[3])); v++) {
-      double f = (v - uv[1]) / (uv[3] - uv[1]), edge = uv[0] + f * (uv[2] - uv[0]), acc = 0.0;
-      int u0 = (int) floor (edge + 0.5) - 4;
-      for (int u = u0; u <= u0 + 8; u++)
-        acc += (img[v * cam->width + u] - lo) / (hi - lo);
-      sum += u0 - 0.5 + acc - edge;
-      n++;
-    }
-    assert_true (n > 30);
-    d = sum / n;
+    for (gsize i = 0; i < n_px; i++)
+      level[i] = (img[i] - lo) / (hi - lo);
+    d = left_edge_rows (level, cam, &pose, &largest);
     *mean += d / n_phases;
     lowest = MIN (lowest, d);
     highest = MAX (highest, d);
   }
   *peak_to_peak = highest - lowest;
   g_free (img);
+  g_free (level);
 }
 
 /* Where the blur is applied (blur_cells): on the pixel grid an edge's bloom under a smooth

@@ -215,7 +215,7 @@ bench_library (const Sequence *seq, const TpCamera *cam, const TpLut *lut, TpSol
   double t_start = now_s ();
   int n_frames = 0;
   t_all = c_all = NAN;
-  for (int i = 0; i < seq->n || (i % seq->n != 0 || now_s () - t_start < min_seconds); i++) {
+  for (int i = 0; i < seq->n || i % seq->n != 0 || now_s () - t_start < min_seconds; i++) {
     TpDetectorStats st;
     TpPose pose;
     gboolean posed = FALSE;

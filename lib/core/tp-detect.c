@@ -56,6 +56,8 @@ struct _TpDetector {
   int track_width, track_height;  /* the size of the frame @tracks are in */
   int since_search;               /* frames since the last full search */
   int last_dropped;               /* the last search's count of tags dropped at the border */
+  double min_contrast;            /* the edge fit's least contrast (TpRefineParams' default),
+                                     DN: the edge search and the id check ask the same */
   TpDetectorStats stats;          /* of the last frame */
 };
 
@@ -256,6 +258,10 @@ tp_detector_new (const TpDetectorParams *params, GError **error)
 {
   TpDetector *det = g_new0 (TpDetector, 1);
 
+  TpRefineParams rp;
+
+  tp_refine_params_init (&rp);
+  det->min_contrast = rp.min_contrast;
   g_mutex_init (&det->pool_lock);
   g_cond_init (&det->pool_done);
   det->tracks = g_array_new (FALSE, FALSE, sizeof (Track));
@@ -646,8 +652,7 @@ run_batch (TpDetector *det, Batch *b)
   }
 }
 
-static gboolean snap_quad (const TpDetector *det, const Frame *f, double min_contrast,
-    double corners[4][2]);
+static gboolean snap_quad (const TpDetector *det, const Frame *f, double corners[4][2]);
 
 /* After libapriltag: the edge search (refine_edges; libapriltag's own is off when the corners
  * are fitted), the corner fit and the saturation count of detection @i. */
@@ -658,12 +663,10 @@ refine_item (Batch *b, guint i)
 
   if (b->det->params.refine_corners) {
     if (b->det->params.refine_edges) {
-      TpRefineParams rp;
       double snapped[4][2];
-      tp_refine_params_init (&rp);
       memcpy (snapped, d->corners, sizeof snapped);
       /* Where no edge shows (a cut or faint tag) the fit starts from libapriltag's quad. */
-      if (snap_quad (b->det, b->frame, rp.min_contrast, snapped))
+      if (snap_quad (b->det, b->frame, snapped))
         memcpy (d->corners, snapped, sizeof snapped);
     }
     refine_detection (b->det, b->frame, d);
@@ -763,11 +766,12 @@ tls_line (const double (*pts)[2], const gboolean *keep, int n, double line[3])
  * dark-to-light step outwards, placed by the centroid of the step between the black border's
  * level and the white ring's; one robust line per edge, in undistorted pixels, and their
  * intersections. A coarse measurement (~0.1 px) that brings the edge fit's windows (a few px)
- * onto the edges. FALSE when an edge shows no such step of @min_contrast DN on most profiles,
+ * onto the edges. FALSE when an edge shows no such step of min_contrast DN on most profiles,
  * or the quad is degenerate. */
 static gboolean
-snap_quad (const TpDetector *det, const Frame *f, double min_contrast, double corners[4][2])
+snap_quad (const TpDetector *det, const Frame *f, double corners[4][2])
 {
+  const double min_contrast = det->min_contrast;
   const TpCamera *cam = distortion_of (det);
   const double wb = det->family->width_at_border;
   double quad[4][2], centre[2], lines[4][3];
@@ -940,10 +944,11 @@ solve_plane (double A[9], const double r[3], double c[3])
  * white when positive. Sets @d->hamming to the bits that differ from the id's code and
  * @d->decision_margin to libapriltag's measure (the lesser of the mean value of the bits read
  * white and of those read black, DN). TRUE when the count is at most max_hamming, the margin
- * at least min_margin and the border's contrast at least @min_contrast. */
+ * at least min_margin and the border's contrast at least min_contrast. */
 static gboolean
-check_code (const TpDetector *det, const Frame *f, double min_contrast, TpDetection *d)
+check_code (const TpDetector *det, const Frame *f, TpDetection *d)
 {
+  const double min_contrast = det->min_contrast;
   const apriltag_family_t *fam = det->family;
   const int w = fam->width_at_border, tw = fam->total_width, lo = (w - tw) / 2;
   const double module = 2.0 / w;
@@ -1025,20 +1030,17 @@ check_code (const TpDetector *det, const Frame *f, double min_contrast, TpDetect
 static gboolean
 measure_track (const TpDetector *det, const Frame *f, const Track *t, TpDetection *d)
 {
-  TpRefineParams rp;
-
-  tp_refine_params_init (&rp);
   init_detection (d);
   d->id = t->id;
   for (int c = 0; c < 4; c++)
     for (int k = 0; k < 2; k++)
       d->corners[c][k] = t->corners[c][k] + t->motion[c][k];
-  if (!snap_quad (det, f, rp.min_contrast, d->corners))
+  if (!snap_quad (det, f, d->corners))
     return FALSE;
   refine_detection (det, f, d);
   if (!d->refined
       || !quiet_zone_inside (d, det->family, f->width, f->height, det->params.border_px)
-      || !check_code (det, f, rp.min_contrast, d))
+      || !check_code (det, f, d))
     return FALSE;
   d->saturated_fraction = edge_saturation (f, (const double (*)[2]) d->corners);
   d->tracked = TRUE;

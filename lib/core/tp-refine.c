@@ -609,9 +609,10 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
         "%s %d: too short for the %.1f px window", seg->what, edge, L);
     return FALSE;
   }
-  s = g_new (EdgeSample, n_samples);
-  keep = g_new (gboolean, n_samples);
-  res = g_new (double, n_samples);
+  /* One block: the samples, their residuals and their keep flags. */
+  s = g_malloc ((sizeof (EdgeSample) + sizeof (double) + sizeof (gboolean)) * (gsize) n_samples);
+  res = (double *) (s + n_samples);
+  keep = (gboolean *) (res + n_samples);
 
   for (int j = 0; j < seg->n_t && ok; j++) {
     double t0 = seg->t[j][0] + end, usable = seg->t[j][1] - seg->t[j][0] - 2.0 * end;
@@ -772,14 +773,10 @@ measure_edge (const Plane *im, const TpRefineParams *p, const double H[9], const
           + s_end[j == 1] * s_end[j != 0] * var / ss;
   }
   g_free (s);
-  g_free (keep);
-  g_free (res);
   return TRUE;
 
 fail:
   g_free (s);
-  g_free (keep);
-  g_free (res);
   return FALSE;
 }
 
@@ -1176,7 +1173,8 @@ refine_plane (const Plane *image, double corners[4][2], const TpRefineParams *pa
   const int width = im.width, height = im.height;
   TpRefineParams p;
   double quad[4][2], out[4][2], max_shift = 0.0, halfwidth = INFINITY, bloom = NAN;
-  double bloom_sigma = NAN, pp[2], last_moved = INFINITY, halfwidth_last = 0.0;
+  double bloom_sigma = NAN, pp[2], last_moved = INFINITY;
+  gboolean last_held = TRUE;   /* the last pass moved a corner by its window's reach */
   TagLight light;
   EdgeFit fits[4];
   int pass, n_inner_used[4] = { 0 };
@@ -1244,21 +1242,24 @@ refine_plane (const Plane *image, double corners[4][2], const TpRefineParams *pa
       }
     }
     memcpy (quad, next, sizeof (quad));
-    /* Converged: this pass moved less than CONVERGED_PX, or the passes contract so fast that
-     * the next would move less than NEXT_MOVE_PX: each pass is a Newton step, its move about
-     * the last one's times their ratio (a pass held at the window tells nothing of that). On
-     * the paper's frames the second pass moves ~1e-3 px after a first of ~0.1 px, and the
-     * third, ~1e-5 px, is saved: a sixth of the fit's edge measurements. */
-    if (lit && (moved < CONVERGED_PX
-            || (last_moved < halfwidth_last && moved * moved < NEXT_MOVE_PX * last_moved))) {
+    {
+      /* Converged: this pass moved less than CONVERGED_PX, or the passes contract so fast that
+       * the next would move less than NEXT_MOVE_PX: each pass is a Newton step, its move about
+       * the last one's times their ratio (a pass held at the window tells nothing of that). On
+       * the paper's frames the second pass moves ~1e-3 px after a first of ~0.1 px, and the
+       * third, ~1e-5 px, is saved: a sixth of the fit's edge measurements. */
+      const gboolean converged = lit && (moved < CONVERGED_PX
+          || (!last_held && moved * moved < NEXT_MOVE_PX * last_moved));
+      double reach = INFINITY;
+      for (int e = 0; e < 4; e++)
+        reach = MIN (reach, fits[e].halfwidth_px);
       last_moved = moved;
-      pass++;
-      break;
+      last_held = !(moved < reach);
+      if (converged) {
+        pass++;
+        break;
+      }
     }
-    last_moved = moved;
-    halfwidth_last = INFINITY;
-    for (int e = 0; e < 4; e++)
-      halfwidth_last = MIN (halfwidth_last, fits[e].halfwidth_px);
     if (pass + 1 >= p.max_passes && lit && moved < SETTLED_FRACTION * fits[0].halfwidth_px) {
       pass++;
       break;

@@ -574,9 +574,9 @@ rasterise (const Scene *s, const TpCamera *cam, int supersample, float *img)
   g_free (uv);
 }
 
-/* @cam with @n × @n cells per pixel: cell (i, j) of pixel (u, v) is pixel (n·u + i, n·v + j),
- * its centre at u − 1/2 + (i + 1/2)/n (pixel centres at integers), so K gains the factor n and
- * the principal point n·c + (n − 1)/2. */
+/* @cam with @n × @n cells per pixel (@n = 1: @cam itself): cell (i, j) of pixel (u, v) is pixel
+ * (n·u + i, n·v + j), its centre at u − 1/2 + (i + 1/2)/n (pixel centres at integers), so K
+ * gains the factor n and the principal point n·c + (n − 1)/2. */
 static void
 fine_camera (const TpCamera *cam, int n, TpCamera *fine)
 {
@@ -922,43 +922,33 @@ render_any (const TpLut *lut, const TpCamera *cam, const TpPose *array_in_camera
     return FALSE;
   }
 
-  build_scene (&scene, lut, cam, array_in_camera, family, levels);
+  /* The optics blur the light before the pixels integrate it: with blur_cells N the scene is
+   * rasterised on N × N cells per pixel (N = 1: the pixels), blurred there, then summed. */
+  const int n = params->blur_cells;
+  TpCamera grid;
+  float *cells;
+  fine_camera (cam, n, &grid);
+  build_scene (&scene, lut, &grid, array_in_camera, family, levels);
   scene.white = (float) params->white;
   scene.background = (float) params->background;
 
   img = g_new (float, (gsize) cam->width * cam->height);
-  if (params->blur_cells > 1) {
-    /* The optics first: cells, their blur, then the pixels' sums. */
-    const int n = params->blur_cells;
-    TpCamera fine;
-    Scene fine_scene = { 0 };
-    float *cells;
-    fine_camera (cam, n, &fine);
-    build_scene (&fine_scene, lut, &fine, array_in_camera, family, levels);
-    fine_scene.white = scene.white;
-    fine_scene.background = scene.background;
-    cells = g_new (float, (gsize) fine.width * fine.height);
-    rasterise (&fine_scene, &fine, params->supersample, cells);
-    if (params->vignetting > 0.0)
-      apply_vignetting (cells, &fine, params->vignetting);
-    if (params->blur_sigma_px > 0.0)
-      gaussian_blur (cells, fine.width, fine.height, n * params->blur_sigma_px);
+  cells = n > 1 ? g_new (float, (gsize) grid.width * grid.height) : img;
+  rasterise (&scene, &grid, params->supersample, cells);
+  if (params->vignetting > 0.0)
+    apply_vignetting (cells, &grid, params->vignetting);
+  if (params->blur_sigma_px > 0.0)
+    gaussian_blur (cells, grid.width, grid.height, n * params->blur_sigma_px);
+  if (n > 1) {
     for (int v = 0; v < cam->height; v++)
       for (int u = 0; u < cam->width; u++) {
         double sum = 0.0;
         for (int j = 0; j < n; j++)
           for (int i = 0; i < n; i++)
-            sum += cells[(gsize) (n * v + j) * fine.width + n * u + i];
+            sum += cells[(gsize) (n * v + j) * grid.width + n * u + i];
         img[(gsize) v * cam->width + u] = (float) (sum / (n * n));
       }
     g_free (cells);
-    free_scene (&fine_scene);
-  } else {
-    rasterise (&scene, cam, params->supersample, img);
-    if (params->vignetting > 0.0)
-      apply_vignetting (img, cam, params->vignetting);
-    if (params->blur_sigma_px > 0.0)
-      gaussian_blur (img, cam->width, cam->height, params->blur_sigma_px);
   }
   if (params->glare > 0.0)
     apply_glare (img, cam->width, cam->height, params->glare, params->glare_sigma_px);
