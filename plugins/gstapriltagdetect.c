@@ -665,7 +665,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   LumaPlane luma;
   GError *error = NULL;
   int n_border_dropped = 0;
-  guint saturated;
+  guint saturated, aligned;
   gboolean ok;
 
   if (!self->asked_downstream && !ask_downstream_camera (self))
@@ -702,21 +702,39 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   }
 
   g_array_set_size (self->tags, self->detections->len);
-  saturated = 0;
+  saturated = aligned = 0;
   for (guint i = 0; i < self->detections->len; i++) {
     const TpDetection *d = &g_array_index (self->detections, TpDetection, i);
+    const gboolean clipped = d->saturated_fraction > OVEREXPOSED_FRACTION;
     tag_from_detection (d, &g_array_index (self->tags, TagposeTag, i));
-    saturated += d->saturated_fraction > OVEREXPOSED_FRACTION;
+    saturated += clipped;
+    aligned += clipped
+        && tp_quad_axis_sweep_px (d->corners) < TP_REFINE_MIN_AXIS_SWEEP_PX;
   }
-  /* Over-exposed frames: one warning per run of them (the bloom correction keeps the poses
-   * right, but clipped edges carry less information). */
-  if (saturated > 0 && !self->overexposed)
-    GST_ELEMENT_WARNING (self, STREAM, FAILED,
-        ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges): poses are "
-            "corrected, lower the exposure for less noise.", saturated, self->detections->len),
-        ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u",
-            100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
-            luma.bits > 0 ? (1u << luma.bits) - 1u : 255u));
+  /* Over-exposed frames: one warning per run of them. The bloom correction keeps the poses
+   * right, but clipped edges carry less information, and an edge along the pixel rows or
+   * columns keeps the error of where it falls between them (docs/REFINEMENT.md). */
+  if (saturated > 0 && !self->overexposed) {
+    if (aligned > 0)
+      GST_ELEMENT_WARNING (self, STREAM, FAILED,
+          ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges) and %u "
+              "of those tags have edges along the pixel rows or columns: their poses can be "
+              "off by a few micrometres. Lower the exposure, or turn the array or the camera by "
+              "1 degree or more about the optical axis (2 degrees when strongly over-exposed).",
+              saturated, self->detections->len, aligned),
+          ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u; an edge "
+              "of an over-exposed tag crosses fewer than %.0f px of rows or columns",
+              100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
+              luma.bits > 0 ? (1u << luma.bits) - 1u : 255u, TP_REFINE_MIN_AXIS_SWEEP_PX));
+    else
+      GST_ELEMENT_WARNING (self, STREAM, FAILED,
+          ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges): poses "
+              "are corrected, lower the exposure for less noise.", saturated,
+              self->detections->len),
+          ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u",
+              100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
+              luma.bits > 0 ? (1u << luma.bits) - 1u : 255u));
+  }
   self->overexposed = saturated > 0;
 
   meta = gst_buffer_add_tagpose_detection_meta (frame->buffer,

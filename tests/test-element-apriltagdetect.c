@@ -718,11 +718,75 @@ test_overexposed_frames (void **state)
     GError *w = NULL;
     gst_message_parse_warning (msg, &w, NULL);
     assert_non_null (strstr (w->message, "over-exposed"));
+    /* turned 9° about the axis: its edges sweep ~19 px of rows and columns */
+    assert_null (strstr (w->message, "pixel rows or columns"));
     g_error_free (w);
     gst_message_unref (msg);
     n_warnings++;
   }
   assert_int_equal (n_warnings, 2);
+
+  gst_element_set_bus (h->element, NULL);
+  gst_object_unref (bus);
+  gst_harness_teardown (h);
+  g_free (caps);
+  g_free (plane);
+  tp_lut_free (lut);
+}
+
+/* An over-exposed tag square to the sensor: its edges lie along the pixel rows and columns, where
+ * the bloom's pixel-phase error stays (docs/REFINEMENT.md); the warning says so and what to do.
+ * The same tag correctly exposed gets no warning. */
+static void
+test_overexposed_axis_aligned (void **state)
+{
+  GError *error = NULL;
+  TpCamera cam;
+  TpPose pose;
+  TpRenderParams rp;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
+  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  GstBus *bus = gst_bus_new ();
+  char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
+      LENS_WIDTH, LENS_HEIGHT);
+  const double exposure[] = { 1.0, 2.0, 2.0 };
+  int n_warnings = 0;
+  GstMessage *msg;
+
+  gst_element_set_bus (h->element, bus);
+  gst_harness_set_src_caps_str (h, caps);
+  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 600, 600, 159.5, 119.5);
+  tp_pose_from_xyz_euler_deg (0.5, -0.3, 100, 0, 0, 0, &pose);
+  for (guint f = 0; f < G_N_ELEMENTS (exposure); f++) {
+    GstBuffer *out;
+    const TagposeDetectionMeta *meta;
+
+    tp_render_params_init (&rp);
+    rp.exposure = exposure[f];
+    assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
+    out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
+    meta = gst_buffer_get_tagpose_detection_meta (out);
+    assert_non_null (meta);
+    assert_int_equal (meta->n_tags, 1);
+    assert_true (meta->tags[0].refined);
+    assert_true (tp_quad_axis_sweep_px (meta->tags[0].corners) < 1.0);
+    gst_buffer_unref (out);
+  }
+  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
+    GError *w = NULL;
+    gst_message_parse_warning (msg, &w, NULL);
+    print_message ("warning: %s\n", w->message);
+    assert_non_null (strstr (w->message, "over-exposed"));
+    assert_non_null (strstr (w->message, "1 of those tags have edges along the pixel rows or "
+            "columns"));
+    assert_non_null (strstr (w->message, "turn the array or the camera by 1 degree"));
+    g_error_free (w);
+    gst_message_unref (msg);
+    n_warnings++;
+  }
+  /* one run of over-exposed frames */
+  assert_int_equal (n_warnings, 1);
 
   gst_element_set_bus (h->element, NULL);
   gst_object_unref (bus);
@@ -1541,6 +1605,7 @@ main (int argc, char **argv)
     cmocka_unit_test (test_detector_error),
     cmocka_unit_test (test_camera_lens_model),
     cmocka_unit_test (test_overexposed_frames),
+    cmocka_unit_test (test_overexposed_axis_aligned),
     cmocka_unit_test (test_camera_from_pnp),
     cmocka_unit_test (test_camera_bad_file),
     cmocka_unit_test (test_frames_libapriltag_cannot_take),

@@ -884,6 +884,43 @@ test_u16_parity_and_bad_input (void **state)
   tp_lut_free (lut);
 }
 
+/* tp_quad_axis_sweep_px: a square along the pixel axes sweeps nothing, one turned by θ sweeps
+ * side·sin θ on every edge, a quad stretched along one axis is told by its least-swept edge. */
+static void
+test_axis_sweep (void **state)
+{
+  const double side = 450.0, centre[2] = { 812.3, 640.7 };
+  double quad[4][2];
+
+  for (int c = 0; c < 4; c++) {
+    quad[c][0] = centre[0] + 0.5 * side * (c == 1 || c == 2 ? 1 : -1);
+    quad[c][1] = centre[1] + 0.5 * side * (c < 2 ? 1 : -1);
+  }
+  assert_double_near (tp_quad_axis_sweep_px ((const double (*)[2]) quad), 0.0, 0.0);
+  for (int k = 0; k < 4; k++) {
+    /* turned by 0.5°, 1°, 10° and 44° (44°: the other axis is nearer, sin 44°) */
+    const double deg[] = { 0.5, 1.0, 10.0, 44.0 }, a = deg[k] * G_PI / 180.0;
+    double turned[4][2];
+    for (int c = 0; c < 4; c++) {
+      const double dx = quad[c][0] - centre[0], dy = quad[c][1] - centre[1];
+      turned[c][0] = centre[0] + cos (a) * dx - sin (a) * dy;
+      turned[c][1] = centre[1] + sin (a) * dx + cos (a) * dy;
+    }
+    assert_double_near (tp_quad_axis_sweep_px ((const double (*)[2]) turned), side * sin (a),
+        1e-9);
+  }
+  /* one corner moved 3 px: its edges sweep 3 px and 0 px */
+  quad[1][1] += 3.0;
+  assert_double_near (tp_quad_axis_sweep_px ((const double (*)[2]) quad), 0.0, 0.0);
+  quad[2][0] += 5.0;
+  quad[3][0] -= 4.0;
+  quad[0][1] -= 2.0;
+  quad[3][1] += 2.0;   /* edges 0..3 sweep 5, 5, 2 and 4 px */
+  assert_double_near (tp_quad_axis_sweep_px ((const double (*)[2]) quad), 2.0, 1e-9);
+  quad[2][0] = NAN;
+  assert_true (isnan (tp_quad_axis_sweep_px ((const double (*)[2]) quad)));
+}
+
 int
 main (void)
 {
@@ -897,6 +934,7 @@ main (void)
     cmocka_unit_test (test_bad_input),
     cmocka_unit_test (test_u16_low_contrast),
     cmocka_unit_test (test_u16_parity_and_bad_input),
+    cmocka_unit_test (test_axis_sweep),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

@@ -202,6 +202,22 @@ tp_quad_center (const double corners[4][2], double center[2])
   return TRUE;
 }
 
+double
+tp_quad_axis_sweep_px (const double corners[4][2])
+{
+  double least = INFINITY;
+
+  for (int e = 0; e < 4; e++) {
+    const double dx = fabs (corners[(e + 1) % 4][0] - corners[e][0]);
+    const double dy = fabs (corners[(e + 1) % 4][1] - corners[e][1]);
+    /* length·|sin θ| to the nearer axis: the smaller of the two components */
+    if (!isfinite (dx) || !isfinite (dy))
+      return NAN;
+    least = MIN (least, MIN (dx, dy));
+  }
+  return least;
+}
+
 /* Ideal pixels -> image pixels (adds @cam's distortion). @ideal may alias @image. */
 static void
 ideal_to_image (const TpCamera *cam, const double *ideal, int n, double *image)

@@ -132,6 +132,19 @@ TP_API gboolean tp_refine_modules_for (const char *family_name, int id,
 TP_API gboolean tp_refine_move_edges (double corners[4][2], const TpCamera *camera,
     double distance_px);
 
+/* How far the least-swept edge of the quad @corners (px) runs across the pixel rows or columns
+ * it lies along: over its four edges, the smallest of length·|sin θ|, θ its angle to the
+ * nearest pixel axis, px. Where the camera clips, an edge's bloom depends on where it falls
+ * between pixels; an edge that sweeps many pixels averages that out along its length, one
+ * along a pixel axis (the array square to the sensor) keeps it (docs/REFINEMENT.md, "Edges
+ * along the pixel axes"). NaN for a non-finite quad. */
+TP_API double tp_quad_axis_sweep_px (const double corners[4][2]);
+
+/* The sweep (tp_quad_axis_sweep_px) below which a clipped tag's corners keep the pixel-phase
+ * error of its bloom: measured on the paper's 450 px tags, 8 px (1°) leaves at most 0.4 µm in
+ * z at exposure ×2 and ×4 (×8 needs about 16 px). */
+#define TP_REFINE_MIN_AXIS_SWEEP_PX 8.0
+
 /* The homography H (row-major, H[8] = 1) from the tag square [-1, 1]² to pixels with corner i
  * the image of (-1, 1), (1, 1), (1, -1), (-1, -1), as libapriltag's detection H (up to scale).
  * Returns FALSE, @H untouched, when three corners are collinear. */
