@@ -4,9 +4,9 @@
  * the home distance, a 1600 × 1600 px crop of its sensor that sees the 2 × 2 tags around the
  * array's (1.85, 1.85) mm), through tp_detector (corner fit with the bloom correction) and the
  * joint SQPnP solve. Every condition is rendered at the same random poses (x, y ±0.3 mm, z ±1 mm,
- * rx, ry ±3°, rz ±10°) with 2 DN of noise; each asserts a limit near what was
- * measured (≤ 3×), and that without the bloom correction the error is many times larger where
- * the response is not linear. */
+ * rx, ry ±3°, rz ±10°; two conditions at poses square to the sensor turned 1°) with 2 DN of
+ * noise; each asserts a limit near what was measured (≤ 3×), and that without the bloom
+ * correction the error is many times larger where the response is not linear. */
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -29,12 +29,16 @@ typedef struct {
   double exposure, gamma, vignetting, blur_px, glare;
   double max_xy_um, max_z_um;
   double min_uncorrected_z_um;   /* without the bloom correction at least this (0: no claim) */
+  double turned_deg;    /* 0: the random poses; else poses square to the sensor (rx = ry = 0),
+                           turned this much about the optical axis (docs/REFINEMENT.md, "Edges
+                           along the pixel axes": clipped edges on the pixel axes keep an error) */
 } Condition;
 
 typedef struct {
   TpLut *lut;
   TpCamera cam;
   TpPose poses[N_POSES];
+  double square[N_POSES][3];   /* x, y, z of the poses square to the sensor, mm */
 } Fixture;
 
 static int
@@ -56,6 +60,9 @@ setup (void **state)
       v[k] = g_rand_double_range (rng, -1, 1);
     tp_pose_from_xyz_euler_deg (-1.85 + 0.3 * v[0], -1.85 + 0.3 * v[1],
         TP_H811_HOME_DISTANCE_MM + v[2], 3 * v[3], 3 * v[4], 10 * v[5], &fx->poses[i]);
+    fx->square[i][0] = -1.85 + 0.3 * v[0];
+    fx->square[i][1] = -1.85 + 0.3 * v[1];
+    fx->square[i][2] = TP_H811_HOME_DISTANCE_MM + v[2];
   }
   g_rand_free (rng);
   *state = fx;
@@ -93,6 +100,10 @@ measure (const Fixture *fx, const Condition *c, double xy_um[2], double z_um[2])
   }
   tp_joint_params_init (&jp);
   for (int i = 0; i < N_POSES; i++) {
+    TpPose truth = fx->poses[i];
+    if (c->turned_deg != 0.0)
+      tp_pose_from_xyz_euler_deg (fx->square[i][0], fx->square[i][1], fx->square[i][2], 0, 0,
+          i % 2 == 0 ? c->turned_deg : -c->turned_deg, &truth);
     tp_render_params_init (&rp);
     rp.exposure = c->exposure;
     rp.gamma = c->gamma;
@@ -101,7 +112,7 @@ measure (const Fixture *fx, const Condition *c, double xy_um[2], double z_um[2])
     rp.glare = c->glare;
     rp.noise_sigma = 2.0;
     rp.seed = 100 + i;
-    assert_true (tp_render (fx->lut, &fx->cam, &fx->poses[i], &rp, img, CROP_PX, &error));
+    assert_true (tp_render (fx->lut, &fx->cam, &truth, &rp, img, CROP_PX, &error));
     for (int k = 0; k < 2; k++) {
       TpJointPose out;
       assert_true (tp_detector_detect (det[k], img, CROP_PX, CROP_PX, CROP_PX, dets, NULL, &error));
@@ -112,8 +123,8 @@ measure (const Fixture *fx, const Condition *c, double xy_um[2], double z_um[2])
               (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error))
         fail_msg ("%s, pose %d: %s", c->name, i, error ? error->message : "no pose");
       for (int a = 0; a < 2; a++)
-        xy_um[k] = MAX (xy_um[k], 1e3 * fabs (out.array_in_camera.t[a] - fx->poses[i].t[a]));
-      z_um[k] = MAX (z_um[k], 1e3 * fabs (out.array_in_camera.t[2] - fx->poses[i].t[2]));
+        xy_um[k] = MAX (xy_um[k], 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
+      z_um[k] = MAX (z_um[k], 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
     }
   }
   g_array_unref (dets);
@@ -148,21 +159,24 @@ check (void **state, const Condition *c)
   static void fn (void **state) { static const Condition c = { __VA_ARGS__ }; check (state, &c); }
 
 /* name, exposure, gamma, vignetting, blur px, glare; limits x/y, z µm; least z error without
- * the correction. Measured (worst over the poses, x/y and z µm; z without the correction):
- *   ideal            0.022  0.142   (0.33)
- *   exposure x0.5    0.047  0.293   (0.69)
- *   exposure x2      0.016  0.071   (62.4)
- *   exposure x4      0.020  0.172   (118.5)
- *   gamma 0.45       0.028  0.340   (26.4)
- *   gamma 2.2        0.024  0.286   (43.9)
- *   vignetting 40%   0.025  0.299   (0.20)
- *   defocus 2 px     0.027  0.153   (0.38)
- *   defocus 2 px x2  0.016  0.102   (146.9)
- *   glare 10%        0.022  0.200   (1.54)
- *   exposure x8      0.039  0.275   (177.5)
- *   defocus 1.5 x8   0.036  0.458   (325.5)
- *   defocus 0.6 px   0.022  0.140   (0.30)
- *   defocus 4 px     0.039  0.226   (0.54) */
+ * the correction. Measured (worst over the poses, x/y and z µm; z without the correction;
+ * 2026-12-25):
+ *   ideal            0.021  0.148   (0.34)
+ *   exposure x0.5    0.047  0.309   (0.70)
+ *   exposure x2      0.013  0.122   (62.4)
+ *   exposure x4      0.017  0.126   (118.5)
+ *   gamma 0.45       0.028  0.335   (26.4)
+ *   gamma 2.2        0.024  0.262   (43.9)
+ *   vignetting 40%   0.028  0.346   (0.27)
+ *   defocus 2 px     0.027  0.155   (0.38)
+ *   defocus 2 px x2  0.016  0.127   (146.9)
+ *   glare 10%        0.023  0.172   (1.54)
+ *   exposure x8      0.039  0.272   (177.5)
+ *   defocus 1.5 x8   0.036  0.461   (325.5)
+ *   defocus 0.6 px   0.022  0.144   (0.31)
+ *   defocus 4 px     0.039  0.227   (0.54)
+ *   x2, turned 1°    0.021  0.274   (62.8)
+ *   x4, turned 1°    0.026  0.243   (119.2) */
 CONDITION_TEST (test_ideal, "ideal", 1, 1, 0, 0.8, 0, 0.05, 0.4, 0)
 CONDITION_TEST (test_exposure_half, "exposure x0.5", 0.5, 1, 0, 0.8, 0, 0.1, 0.8, 0)
 CONDITION_TEST (test_exposure_2, "exposure x2", 2, 1, 0, 0.8, 0, 0.037, 0.2, 20)
@@ -177,6 +191,10 @@ CONDITION_TEST (test_exposure_8, "exposure x8", 8, 1, 0, 0.8, 0, 0.1, 0.8, 60)
 CONDITION_TEST (test_defocus_x8, "defocus 1.5 x8", 8, 1, 0, 1.5, 0, 0.1, 1.3, 60)
 CONDITION_TEST (test_defocus_06, "defocus 0.6 px", 1, 1, 0, 0.6, 0, 0.06, 0.4, 0)
 CONDITION_TEST (test_defocus_4, "defocus 4 px", 1, 1, 0, 4, 0, 0.1, 0.6, 0)
+/* Square to the sensor but turned 1° about the optical axis: what apriltagdetect's warning
+ * advises when clipped edges lie along the pixel axes. */
+CONDITION_TEST (test_square_turned_x2, "x2, turned 1°", 2, 1, 0, 0.8, 0, 0.06, 0.8, 20, 1.0)
+CONDITION_TEST (test_square_turned_x4, "x4, turned 1°", 4, 1, 0, 0.8, 0, 0.07, 0.7, 40, 1.0)
 
 int
 main (void)
@@ -196,6 +214,8 @@ main (void)
     cmocka_unit_test (test_defocus_x8),
     cmocka_unit_test (test_defocus_06),
     cmocka_unit_test (test_defocus_4),
+    cmocka_unit_test (test_square_turned_x2),
+    cmocka_unit_test (test_square_turned_x4),
   };
   return cmocka_run_group_tests (tests, setup, teardown);
 }
