@@ -719,9 +719,10 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
       GST_ELEMENT_WARNING (self, STREAM, FAILED,
           ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges) and %u "
               "of those tags have edges along the pixel rows or columns: their poses can be "
-              "off by a few micrometres. Lower the exposure, or turn the array or the camera by "
-              "1 degree or more about the optical axis (2 degrees when strongly over-exposed).",
-              saturated, self->detections->len, aligned),
+              "off by a few micrometres. Lower the exposure, or turn the array or the camera "
+              "about the optical axis until every tag edge crosses %.0f px or more of rows or "
+              "columns (1 degree on 350 px tags; twice that when strongly over-exposed).",
+              saturated, self->detections->len, aligned, TP_REFINE_MIN_AXIS_SWEEP_PX),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u; an edge "
               "of an over-exposed tag crosses fewer than %.0f px of rows or columns",
               100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,

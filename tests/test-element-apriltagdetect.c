@@ -780,7 +780,8 @@ test_overexposed_axis_aligned (void **state)
     assert_non_null (strstr (w->message, "over-exposed"));
     assert_non_null (strstr (w->message, "1 of those tags have edges along the pixel rows or "
             "columns"));
-    assert_non_null (strstr (w->message, "turn the array or the camera by 1 degree"));
+    assert_non_null (strstr (w->message, "turn the array or the camera about the optical axis "
+            "until every tag edge crosses 6 px or more of rows or columns"));
     g_error_free (w);
     gst_message_unref (msg);
     n_warnings++;

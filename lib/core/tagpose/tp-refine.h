@@ -141,9 +141,9 @@ TP_API gboolean tp_refine_move_edges (double corners[4][2], const TpCamera *came
 TP_API double tp_quad_axis_sweep_px (const double corners[4][2]);
 
 /* The sweep (tp_quad_axis_sweep_px) below which a clipped tag's corners keep the pixel-phase
- * error of its bloom: measured on the paper's 450 px tags, 8 px (1°) leaves at most 0.4 µm in
- * z at exposure ×2 and ×4 (×8 needs about 16 px). */
-#define TP_REFINE_MIN_AXIS_SWEEP_PX 8.0
+ * error of its bloom, px: on the paper's 450 px tags 3.9 px (0.5°) left up to 1 µm in z at
+ * exposure ×2, 7.9 px (1°) at most 0.4 µm at ×2 and ×4 (×8 needs about twice that). */
+#define TP_REFINE_MIN_AXIS_SWEEP_PX 6.0
 
 /* The homography H (row-major, H[8] = 1) from the tag square [-1, 1]² to pixels with corner i
  * the image of (-1, 1), (1, 1), (1, -1), (-1, -1), as libapriltag's detection H (up to scale).
