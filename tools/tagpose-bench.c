@@ -146,7 +146,8 @@ result_init (Result *r)
       = r->pipe_cpu_ms = r->latency_ms = r->latency_max_ms = NAN;
 }
 
-/* Bare libapriltag at @qd on @seq. */
+/* Bare libapriltag at @qd on @seq, on @nt threads (0: one, as the detector's search: libapriltag
+ * 3.3's parallel union-find races, AprilRobotics/apriltag#387, and crashed runs here). */
 static void
 bench_apriltag (const Sequence *seq, const TpCamera *cam, double qd, int nt, Result *r)
 {
@@ -157,7 +158,7 @@ bench_apriltag (const Sequence *seq, const TpCamera *cam, double qd, int nt, Res
 
   apriltag_detector_add_family_bits (td, tf, 2);
   td->quad_decimate = qd;
-  td->nthreads = nt > 0 ? nt : (int) g_get_num_processors ();
+  td->nthreads = nt > 0 ? nt : 1;
   t0 = now_s ();
   c0 = cpu_s ();
   for (int i = 0; i < seq->n; i++) {
