@@ -97,25 +97,30 @@ def spread(b):
     return sum(b) / len(b), max(b) - min(b)
 
 
-print("shift into the black (px): mean and peak-to-peak over the sub-pixel phase")
-for exposure in (2, 4, 8):
-    lo, hi = 25.0 * exposure, 220.0 * exposure
-    for name, form, sigma, white in (("optics, model exact", optics, SIGMA, hi),
-                                     ("optics, model sigma +5 %", optics, 1.05 * SIGMA, hi),
-                                     ("optics, model white +2 %", optics, SIGMA, 1.02 * hi),
-                                     ("optics with a 5 % halo", halo, SIGMA, hi),
-                                     ("renderer's pixel-grid blur", renderer, SIGMA, hi)):
-        ws, fit = [], []
-        for p in range(20):
-            x0 = p / 20.0 - 0.5
-            v = pixels(form, lo, hi, x0)
-            xw = window_sum(v, lo)
-            if xw is None:
-                break
-            ws.append(x0 - xw)
-            fit.append(x0 - model_fit(v, lo, sigma, white, xw))
-        if len(ws) < 20:
-            print("x%-2d %-27s the ±3 px window holds too little of the step" % (exposure, name))
-            continue
-        print("x%-2d %-27s window sum %+.4f / %.4f   model fit %+.5f / %.5f"
-              % (exposure, name, *spread(ws), *spread(fit)))
+def main():
+    print("shift into the black (px): mean and peak-to-peak over the sub-pixel phase")
+    for exposure in (2, 4, 8):
+        lo, hi = 25.0 * exposure, 220.0 * exposure
+        for name, form, sigma, white in (("optics, model exact", optics, SIGMA, hi),
+                                         ("optics, model sigma +5 %", optics, 1.05 * SIGMA, hi),
+                                         ("optics, model white +2 %", optics, SIGMA, 1.02 * hi),
+                                         ("optics with a 5 % halo", halo, SIGMA, hi),
+                                         ("renderer's pixel-grid blur", renderer, SIGMA, hi)):
+            ws, fit = [], []
+            for p in range(20):
+                x0 = p / 20.0 - 0.5
+                v = pixels(form, lo, hi, x0)
+                xw = window_sum(v, lo)
+                if xw is None:
+                    break
+                ws.append(x0 - xw)
+                fit.append(x0 - model_fit(v, lo, sigma, white, xw))
+            if len(ws) < 20:
+                print("x%-2d %-27s the ±3 px window holds too little of the step" % (exposure, name))
+                continue
+            print("x%-2d %-27s window sum %+.4f / %.4f   model fit %+.5f / %.5f"
+                  % (exposure, name, *spread(ws), *spread(fit)))
+
+
+if __name__ == "__main__":
+    main()
