@@ -39,6 +39,7 @@ core_sources = files(
   'core/tp-camera-cv.cpp',   # cv::FileStorage bridge: camera files
   'core/tp-detect.c',        # libapriltag wrapper
   'core/tp-refine.c',        # sub-pixel corner fit
+  'core/tp-profile.c',       # the frame's clipped edge profile with the tags' geometry (internal)
   'core/tp-lut.c',           # tag look-up table
   'core/tp-pnp.c',           # solvers, per tag and joint
   'core/tp-pnp-cv.cpp',      # OpenCV solvePnP bridge

@@ -25,6 +25,7 @@ unit_tests = {
   'test-refine' : [false, [tagpose_sim_dep], 'unit'],
   'test-track' : [false, [tagpose_sim_dep], 'unit'],   # tracking from frame to frame (issue 9)
   'test-imaging' : [false, [tagpose_sim_dep], 'unit'],   # issue 8: exposure, gamma, vignetting...
+  'test-profile' : [false, [tagpose_sim_dep, tagpose_internal_test_dep], 'unit'],   # lib/core/tp-profile.c
   'test-pnp' : [false, [tagpose_sim_dep, tagpose_internal_test_dep], 'unit'],   # the OpenCV bridge
   'test-fusion' : [false, [], 'unit'],
   'test-covariance' : [false, [tagpose_sim_dep], 'unit'],   # pose uncertainty (issue 11)

@@ -244,53 +244,6 @@ tp_reprojection_rms (const TpCamera *cam, const TpPose *pose,
   return sqrt (sum / n);
 }
 
-/* ---- small dense linear algebra ---------------------------------------------------------- */
-
-/* Solves A·x = b in place (A n×n row-major, destroyed; b becomes x) by Gaussian elimination
- * with partial pivoting. FALSE if A is singular to working precision. */
-static gboolean
-solve_linear (double *A, double *b, int n)
-{
-  double scale = 0.0;
-  for (int i = 0; i < n * n; i++)
-    scale = MAX (scale, fabs (A[i]));
-  if (!(scale > 0.0))
-    return FALSE;
-
-  for (int c = 0; c < n; c++) {
-    int piv = c;
-    for (int r = c + 1; r < n; r++)
-      if (fabs (A[r * n + c]) > fabs (A[piv * n + c]))
-        piv = r;
-    if (fabs (A[piv * n + c]) <= 1e-14 * scale)
-      return FALSE;
-    if (piv != c) {
-      for (int k = 0; k < n; k++) {
-        double tmp = A[c * n + k];
-        A[c * n + k] = A[piv * n + k];
-        A[piv * n + k] = tmp;
-      }
-      double tmp = b[c];
-      b[c] = b[piv];
-      b[piv] = tmp;
-    }
-    for (int r = c + 1; r < n; r++) {
-      double f = A[r * n + c] / A[c * n + c];
-      for (int k = c; k < n; k++)
-        A[r * n + k] -= f * A[c * n + k];
-      b[r] -= f * b[c];
-    }
-  }
-  for (int r = n - 1; r >= 0; r--) {
-    double s = b[r];
-    for (int k = r + 1; k < n; k++)
-      s -= A[r * n + k] * b[k];
-    b[r] = s / A[r * n + r];
-  }
-  return TRUE;
-}
-
-
 static double
 norm3 (const double a[3])
 {
@@ -424,7 +377,7 @@ oi_problem_init (OiProblem *pb, const double *obj, const double *rays, int n)
   for (int c = 0; c < 9; c++) {
     double A[9], x[3] = { W[c], W[9 + c], W[18 + c] };
     memcpy (A, M1, sizeof A);
-    if (!solve_linear (A, x, 3))
+    if (!tp_maths_solve_linear (A, x, 3))
       return FALSE;
     for (int a = 0; a < 3; a++)
       pb->T[9 * a + c] = x[a];
@@ -585,7 +538,7 @@ newton_step (const OiProblem *pb, double R[9], double *E)
     double H[9], w[3] = { -g[0], -g[1], -g[2] };
     for (int j = 0; j < 9; j++)
       H[j] = JJ[j] + ES[j] + (j % 4 == 0 ? mu : 0.0);
-    if (solve_linear (H, w, 3) && g[0] * w[0] + g[1] * w[1] + g[2] * w[2] < 0
+    if (tp_maths_solve_linear (H, w, 3) && g[0] * w[0] + g[1] * w[1] + g[2] * w[2] < 0
         && try_rotation_step (pb, w, R, E))
       return norm3 (w);
     mu = mu == 0.0 ? 1e-6 * fabs (max_diag) : 10 * mu;
@@ -807,7 +760,7 @@ epnp_gauss_newton (const double D[3][3][3], const double d2[3], double beta[3])
       for (int b = 0; b < 3; b++)
         J[3 * p + b] = 2.0 * (v[0] * D[b][p][0] + v[1] * D[b][p][1] + v[2] * D[b][p][2]);
     }
-    if (!solve_linear (J, r, 3))
+    if (!tp_maths_solve_linear (J, r, 3))
       return;
     for (int b = 0; b < 3; b++)
       beta[b] += r[b];
@@ -893,7 +846,7 @@ solve_epnp_planar (const double *obj, const double *rays, int n, TpPose *out, GE
       A[3 * p + 2] = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
       rhs[p] = d2[p];
     }
-    if (solve_linear (A, rhs, 3)) {
+    if (tp_maths_solve_linear (A, rhs, 3)) {
       double b1 = sqrt (fabs (rhs[0])), b2 = sqrt (fabs (rhs[2]));
       cand[1][0] = b1;
       cand[1][1] = rhs[1] * b1 >= 0.0 ? b2 : -b2;

@@ -424,3 +424,49 @@ tp_maths_pose_is_finite (const TpPose *p)
       return FALSE;
   return isfinite (p->t[0]) && isfinite (p->t[1]) && isfinite (p->t[2]);
 }
+
+/* ---- small dense linear algebra ---------------------------------------------------------- */
+
+/* Solves A·x = b in place (A n×n row-major, destroyed; b becomes x) by Gaussian elimination
+ * with partial pivoting. FALSE if A is singular to working precision. */
+gboolean
+tp_maths_solve_linear (double *A, double *b, int n)
+{
+  double scale = 0.0;
+  for (int i = 0; i < n * n; i++)
+    scale = MAX (scale, fabs (A[i]));
+  if (!(scale > 0.0))
+    return FALSE;
+
+  for (int c = 0; c < n; c++) {
+    int piv = c;
+    for (int r = c + 1; r < n; r++)
+      if (fabs (A[r * n + c]) > fabs (A[piv * n + c]))
+        piv = r;
+    if (fabs (A[piv * n + c]) <= 1e-14 * scale)
+      return FALSE;
+    if (piv != c) {
+      for (int k = 0; k < n; k++) {
+        double tmp = A[c * n + k];
+        A[c * n + k] = A[piv * n + k];
+        A[piv * n + k] = tmp;
+      }
+      double tmp = b[c];
+      b[c] = b[piv];
+      b[piv] = tmp;
+    }
+    for (int r = c + 1; r < n; r++) {
+      double f = A[r * n + c] / A[c * n + c];
+      for (int k = c; k < n; k++)
+        A[r * n + k] -= f * A[c * n + k];
+      b[r] -= f * b[c];
+    }
+  }
+  for (int r = n - 1; r >= 0; r--) {
+    double s = b[r];
+    for (int k = r + 1; k < n; k++)
+      s -= A[r * n + k] * b[k];
+    b[r] = s / A[r * n + r];
+  }
+  return TRUE;
+}

@@ -88,6 +88,10 @@ G_GNUC_INTERNAL gboolean tp_maths_quad_is_convex (const double quad[4][2], int *
  * @v is reordered (partitioned around the result). k = n/2 is the upper median. */
 G_GNUC_INTERNAL double tp_maths_select (double *v, int n, int k);
 
+/* Solves A·x = b in place (A n×n row-major, destroyed; b becomes x) by Gaussian elimination
+ * with partial pivoting. FALSE if A is singular to working precision. */
+G_GNUC_INTERNAL gboolean tp_maths_solve_linear (double *A, double *b, int n);
+
 /* The median of the @n values @v: the middle one for odd n, the mean of the two middle ones
  * for even n (as after sorting). @v is reordered. NaN for n <= 0. */
 G_GNUC_INTERNAL double tp_maths_median (double *v, int n);

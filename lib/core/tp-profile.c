@@ -1,0 +1,517 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
+/* tp-profile.c — the frame's clipped edge profile and its tags' geometry, fitted together
+ * (tp-profile.h says what and why).
+ *
+ * Unknowns: per tag its four corners (8, px), per pixel axis the profile's knots (NB values,
+ * DN). A sample is one pixel row (a boundary nearer vertical, read along x) or column, at
+ * 2·TP_PROFILE_HALF_PX + 1 pixels about where the current homography puts the boundary. Its
+ * pixel i has the model E_axis(pol·(i − x_line)), x_line the boundary's crossing of the row,
+ * pol +1 when white lies towards +i; E is linear between knots. The normal equations are an
+ * arrowhead: the profile's block is banded (each pixel touches two knots, the curvature penalty
+ * five), each tag's block is 8×8, and they couple. The profile is eliminated by banded
+ * Cholesky solves (the Schur complement over the tags), then the tags' 8T × 8T system is
+ * solved densely. Levenberg–Marquardt takes a step only when it lowers the cost. The curvature
+ * weight starts stiff (SMOOTH_START) and is halved each step down to SMOOTH: a free profile at
+ * once would absorb the start's errors into its shape (each boundary's samples define it on
+ * their own phase grid) and the geometry would stay where it started. SMOOTH was set on three
+ * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c). */
+#include "tp-profile.h"
+
+#include <math.h>
+#include <string.h>
+
+#include <tagpose/tp-error.h>
+#include <tagpose/tp-refine.h>
+#include "tp-maths.h"
+
+#define HALF TP_PROFILE_HALF_PX
+#define N_PIX (2 * HALF + 1)
+#define U_MAX (HALF + 1.0)                       /* the profile's reach, px */
+#define NB ((int) (2.0 * U_MAX / TP_PROFILE_KNOT_PX + 0.5) + 1)
+#define CELL_FROM 0.3                            /* the middle of each module's boundary: */
+#define CELL_TO 0.7                              /* away from the modules' corners */
+#define SMOOTH 10                              /* curvature weight, per DN² of residual */
+#define SMOOTH_START 1e4                         /* continuation: from a stiff profile */
+#define SMOOTH_RATE 0.5                          /* per step, down to SMOOTH */
+#define DAMPING 0.1                              /* Levenberg's, relative to the diagonal */
+#define MAX_ITERATIONS 100
+#define MAX_ATTEMPTS 8                           /* damping raised tenfold each */
+#define CONVERGED_PX 1e-4
+#define STEP_PX 1e-3                             /* for the corners' finite differences */
+#define MIN_SAMPLES 16
+
+/* One pixel row or column across a boundary. */
+typedef struct {
+  int tag;
+  int axis;              /* 0: read along x (row @q), 1: along y (column @q) */
+  double T0[2], T1[2];   /* the boundary's grid line in the tag square, end to end */
+  int pol;               /* +1: white towards +i */
+  int q;                 /* the row (axis 0) or column (axis 1) */
+  int i0;                /* first pixel along it */
+  double v[N_PIX];       /* the pixels, DN */
+} Sample;
+
+/* Where the image line through @H(T0), @H(T1) crosses row (axis 0) or column (axis 1) @q. */
+static double
+crossing (const double H[9], const Sample *s)
+{
+  double a[2], b[2];
+  const int o = s->axis == 0 ? 1 : 0;    /* the coordinate that is @q */
+
+  tp_maths_homography_apply (H, s->T0[0], s->T0[1], a);
+  tp_maths_homography_apply (H, s->T1[0], s->T1[1], b);
+  return a[1 - o] + (b[1 - o] - a[1 - o]) * (s->q - a[o]) / (b[o] - a[o]);
+}
+
+/* The samples of tag @t (index @k) into @out (grown). FALSE when its homography is degenerate. */
+static gboolean
+tag_samples (const guint8 *data, int width, int height, int stride, const TpProfileTag *t,
+    int k, GArray *out)
+{
+  const int w = t->width_at_border;
+  double H[9];
+
+  if (!tp_quad_homography ((const double (*)[2]) t->corners, H))
+    return FALSE;
+  for (int family = 0; family < 2; family++)       /* 0: tag lines X = const, 1: Y = const */
+    for (int j = 0; j <= w; j++) {
+      const double L = -1.0 + 2.0 * j / w;
+      double T0[2], T1[2], A[2], B[2];
+      int axis;
+      T0[family] = T1[family] = L;
+      T0[1 - family] = -1.0;
+      T1[1 - family] = 1.0;
+      tp_maths_homography_apply (H, T0[0], T0[1], A);
+      tp_maths_homography_apply (H, T1[0], T1[1], B);
+      /* A boundary nearer vertical is read along rows. */
+      axis = fabs (B[1] - A[1]) >= fabs (B[0] - A[0]) ? 0 : 1;
+      for (int m = 0; m < w; m++) {
+        /* The modules before (−) and after (+) the line in cell m; outside is white. */
+        const int bx0 = family == 0 ? j - 1 : m, by0 = family == 0 ? m : j - 1;
+        const int bx1 = family == 0 ? j : m, by1 = family == 0 ? m : j;
+        const gboolean w0 = bx0 < 0 || by0 < 0 || t->modules[by0 * w + bx0] != 0;
+        const gboolean w1 = bx1 >= w || by1 >= w || t->modules[by1 * w + bx1] != 0;
+        double P[2], C0[2], C1[2], lo, hi, probe[2];
+        int pol;
+        if (w0 == w1)
+          continue;
+        /* Which way along the run is white: the image of a point a little to its side. */
+        P[family] = L + (w1 ? 0.25 : -0.25) * 2.0 / w;
+        P[1 - family] = -1.0 + (m + 0.5) * 2.0 / w;
+        tp_maths_homography_apply (H, P[0], P[1], probe);
+        {
+          double Q[2], on[2];
+          Q[family] = L;
+          Q[1 - family] = P[1 - family];
+          tp_maths_homography_apply (H, Q[0], Q[1], on);
+          pol = probe[axis] > on[axis] ? 1 : -1;
+        }
+        /* The middle of the cell along the line. */
+        P[family] = L;
+        P[1 - family] = -1.0 + (m + CELL_FROM) * 2.0 / w;
+        tp_maths_homography_apply (H, P[0], P[1], C0);
+        P[1 - family] = -1.0 + (m + CELL_TO) * 2.0 / w;
+        tp_maths_homography_apply (H, P[0], P[1], C1);
+        lo = MIN (C0[1 - axis], C1[1 - axis]);
+        hi = MAX (C0[1 - axis], C1[1 - axis]);
+        for (int q = (int) ceil (lo); q <= (int) floor (hi); q++) {
+          Sample s;
+          double x;
+          s.tag = k;
+          s.axis = axis;
+          memcpy (s.T0, T0, sizeof T0);
+          memcpy (s.T1, T1, sizeof T1);
+          s.pol = pol;
+          s.q = q;
+          x = crossing (H, &s);
+          s.i0 = (int) lround (x) - HALF;
+          if (q < 0 || q >= (axis == 0 ? height : width) || s.i0 < 0
+              || s.i0 + N_PIX > (axis == 0 ? width : height))
+            continue;
+          for (int d = 0; d < N_PIX; d++)
+            s.v[d] = axis == 0 ? data[(gsize) q * stride + s.i0 + d]
+                : data[(gsize) (s.i0 + d) * stride + q];
+          g_array_append_val (out, s);
+        }
+      }
+    }
+  return TRUE;
+}
+
+/* The knot left of distance @u and the weight of the one right of it. */
+static inline int
+knot (double u, double *f)
+{
+  const double x = (u + U_MAX) / TP_PROFILE_KNOT_PX;
+  int k = (int) floor (x);
+
+  k = CLAMP (k, 0, NB - 2);
+  *f = CLAMP (x - k, 0.0, 1.0);
+  return k;
+}
+
+/* Banded Cholesky of the symmetric @A (n×n, band @p: A[i][j] = band[i][j − i + p] for
+ * |i − j| <= p, stored (2p + 1) per row) in place into its lower factor; FALSE when not
+ * positive definite. */
+#define BAND 2
+static gboolean
+band_cholesky (double *a, int n)
+{
+  const int wd = 2 * BAND + 1;
+
+  for (int i = 0; i < n; i++)
+    for (int j = MAX (0, i - BAND); j <= i; j++) {
+      double sum = a[i * wd + j - i + BAND];
+      for (int k = MAX (0, i - BAND); k < j; k++)
+        sum -= a[i * wd + k - i + BAND] * a[j * wd + k - j + BAND];
+      if (i == j) {
+        if (!(sum > 0.0))
+          return FALSE;
+        a[i * wd + BAND] = sqrt (sum);
+      } else
+        a[i * wd + j - i + BAND] = sum / a[j * wd + BAND];
+    }
+  return TRUE;
+}
+
+/* Solves L·Lᵀ·x = b in place for the factor of band_cholesky. */
+static void
+band_solve (const double *a, int n, double *b)
+{
+  const int wd = 2 * BAND + 1;
+
+  for (int i = 0; i < n; i++) {
+    double sum = b[i];
+    for (int k = MAX (0, i - BAND); k < i; k++)
+      sum -= a[i * wd + k - i + BAND] * b[k];
+    b[i] = sum / a[i * wd + BAND];
+  }
+  for (int i = n - 1; i >= 0; i--) {
+    double sum = b[i];
+    for (int k = i + 1; k <= MIN (n - 1, i + BAND); k++)
+      sum -= a[k * wd + i - k + BAND] * b[k];
+    b[i] = sum / a[i * wd + BAND];
+  }
+}
+
+/* The homographies of the @n tags at corners @theta (8 each) and with each corner coordinate
+ * moved by STEP_PX: @Hs[9·(9k + p)], p = 8 unmoved. FALSE when one is degenerate. */
+static gboolean
+homographies (const double *theta, int n, double *Hs)
+{
+  for (int k = 0; k < n; k++)
+    for (int p = 0; p <= 8; p++) {
+      double c[8];
+      memcpy (c, theta + 8 * k, sizeof c);
+      if (p < 8)
+        c[p] += STEP_PX;
+      if (!tp_quad_homography ((const double (*)[2]) c, Hs + 9 * (9 * k + p)))
+        return FALSE;
+    }
+  return TRUE;
+}
+
+/* The profile's curvature penalty, SMOOTH·Σ (E[q−1] − 2E[q] + E[q+1])² over both axes. */
+static double
+penalty (const double *E, double smooth)
+{
+  double sum = 0.0;
+
+  for (int a = 0; a < 2; a++)
+    for (int q = 1; q < NB - 1; q++) {
+      const double dd = E[a * NB + q - 1] - 2.0 * E[a * NB + q] + E[a * NB + q + 1];
+      sum += dd * dd;
+    }
+  return smooth * sum;
+}
+
+/* The pixels' Σ r² at the unmoved homographies of @Hs and profile @E. */
+static double
+residual_sum (const GArray *samples, const double *Hs, const double *E)
+{
+  double sum = 0.0;
+
+  for (guint s = 0; s < samples->len; s++) {
+    const Sample *sm = &g_array_index (samples, Sample, s);
+    const double x = crossing (Hs + 81 * sm->tag + 72, sm);
+    const double *Ea = E + sm->axis * NB;
+    for (int d = 0; d < N_PIX; d++) {
+      double f;
+      const int kk = knot (sm->pol * (sm->i0 + d - x), &f);
+      const double r = sm->v[d] - ((1.0 - f) * Ea[kk] + f * Ea[kk + 1]);
+      sum += r * r;
+    }
+  }
+  return sum;
+}
+
+gboolean
+tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfileTag *tags,
+    int n, TpProfileStats *stats, GError **error)
+{
+  GArray *samples = g_array_new (FALSE, FALSE, sizeof (Sample));
+  const int nt = 8 * n;
+  double *theta = NULL, *E = NULL, *Ntt = NULL, *Ntp = NULL, *Npp = NULL, *gt = NULL;
+  double *Hs = NULL, *Y = NULL, *y = NULL, *cnt = NULL, rms = NAN, last = INFINITY;
+  double *Ntt0 = NULL, *Npp0 = NULL, *gt0 = NULL, *gp0 = NULL, *theta1 = NULL, *E1 = NULL;
+  double *Hs1 = NULL;
+  gboolean ok = FALSE;
+  int it = 0;
+
+  if (data == NULL || tags == NULL || n <= 0 || width < 2 || height < 2 || stride < width) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "profile fit: bad arguments");
+    goto out;
+  }
+  for (int k = 0; k < n; k++) {
+    if (tags[k].modules == NULL || tags[k].width_at_border < 3 || tags[k].width_at_border > 16
+        || !tag_samples (data, width, height, stride, &tags[k], k, samples)) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "profile fit: tag %d has no usable quad or module map", k);
+      goto out;
+    }
+  }
+  if (samples->len < MIN_SAMPLES) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "profile fit: %u pixel rows across boundaries, too few", samples->len);
+    goto out;
+  }
+
+  theta = g_new (double, nt);
+  for (int k = 0; k < n; k++)
+    memcpy (theta + 8 * k, tags[k].corners, 8 * sizeof (double));
+  E = g_new0 (double, 2 * NB);
+  cnt = g_new0 (double, 2 * NB);
+  Hs = g_new (double, 9 * 9 * n);
+  Ntt = g_new (double, (gsize) nt * nt);
+  Ntp = g_new (double, (gsize) 2 * nt * NB);
+  Npp = g_new (double, 2 * NB * (2 * BAND + 1));
+  gt = g_new (double, nt);
+  Y = g_new (double, (gsize) 2 * nt * NB);
+  y = g_new (double, 2 * NB);
+
+  /* The start: the profile binned at the start's boundaries. */
+  if (!homographies (theta, n, Hs))
+    goto degenerate;
+  for (guint s = 0; s < samples->len; s++) {
+    const Sample *sm = &g_array_index (samples, Sample, s);
+    const double x = crossing (Hs + 9 * (9 * sm->tag + 8), sm);
+    for (int d = 0; d < N_PIX; d++) {
+      double f;
+      const int kk = knot (sm->pol * (sm->i0 + d - x), &f) + sm->axis * NB;
+      E[kk] += (1.0 - f) * sm->v[d];
+      cnt[kk] += 1.0 - f;
+      E[kk + 1] += f * sm->v[d];
+      cnt[kk + 1] += f;
+    }
+  }
+  for (int a = 0; a < 2; a++) {
+    double fill = NAN;
+    for (int q = 0; q < NB; q++)
+      if (cnt[a * NB + q] > 0.0) {
+        fill = E[a * NB + q] / cnt[a * NB + q];
+        break;
+      }
+    for (int q = 0; q < NB; q++) {
+      if (cnt[a * NB + q] > 0.0)
+        fill = E[a * NB + q] / cnt[a * NB + q];
+      E[a * NB + q] = isfinite (fill) ? fill : 0.0;
+    }
+  }
+
+  /* Levenberg–Marquardt: a step is taken only when it lowers the cost (pixels' Σ r² plus the
+   * penalty); otherwise the damping grows tenfold and the step is tried again. */
+  {
+    const gsize band_size = 2 * NB * (2 * BAND + 1);
+    double lambda = DAMPING, smooth = SMOOTH_START;
+
+    Ntt0 = g_new (double, (gsize) nt * nt);
+    Npp0 = g_new (double, band_size);
+    gt0 = g_new (double, nt);
+    gp0 = g_new (double, 2 * NB);
+    theta1 = g_new (double, nt);
+    E1 = g_new (double, 2 * NB);
+    Hs1 = g_new (double, 81 * n);
+    for (it = 0; it < MAX_ITERATIONS; it++) {
+      double sum_sq = 0.0, cost, move = 0.0;
+      guint n_pix = 0;
+      gboolean accepted = FALSE;
+
+      memset (Ntt0, 0, sizeof (double) * (gsize) nt * nt);
+      memset (Ntp, 0, sizeof (double) * (gsize) 2 * nt * NB);
+      memset (Npp0, 0, sizeof (double) * band_size);
+      memset (gt0, 0, sizeof (double) * nt);
+      memset (gp0, 0, sizeof (double) * 2 * NB);
+      for (guint s = 0; s < samples->len; s++) {
+        const Sample *sm = &g_array_index (samples, Sample, s);
+        const double *Hk = Hs + 81 * sm->tag;
+        const double x = crossing (Hk + 72, sm);
+        double dx[8];
+        double *ntt = Ntt0 + (gsize) (8 * sm->tag) * nt + 8 * sm->tag;
+        double *ntp = Ntp + (gsize) sm->axis * nt * NB + (gsize) (8 * sm->tag) * NB;
+        double *npp = Npp0 + sm->axis * NB * (2 * BAND + 1);
+        const double *Ea = E + sm->axis * NB;
+        for (int p = 0; p < 8; p++)
+          dx[p] = (crossing (Hk + 9 * p, sm) - x) / STEP_PX;
+        for (int d = 0; d < N_PIX; d++) {
+          double f, J[8], r, slope;
+          const int kk = knot (sm->pol * (sm->i0 + d - x), &f);
+          const double m = (1.0 - f) * Ea[kk] + f * Ea[kk + 1];
+          slope = (Ea[kk + 1] - Ea[kk]) / TP_PROFILE_KNOT_PX;
+          r = sm->v[d] - m;
+          sum_sq += r * r;
+          n_pix++;
+          /* dm/dθ = E'·du/dθ, u = pol·(i − x) */
+          for (int p = 0; p < 8; p++)
+            J[p] = -slope * sm->pol * dx[p];
+          for (int p = 0; p < 8; p++) {
+            gt0[8 * sm->tag + p] += J[p] * r;
+            for (int q = 0; q < 8; q++)
+              ntt[p * nt + q] += J[p] * J[q];
+            ntp[p * NB + kk] += J[p] * (1.0 - f);
+            ntp[p * NB + kk + 1] += J[p] * f;
+          }
+          gp0[sm->axis * NB + kk] += (1.0 - f) * r;
+          gp0[sm->axis * NB + kk + 1] += f * r;
+          npp[kk * (2 * BAND + 1) + BAND] += (1.0 - f) * (1.0 - f);
+          npp[(kk + 1) * (2 * BAND + 1) + BAND] += f * f;
+          npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;   /* (kk + 1, kk) */
+          npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;         /* (kk, kk + 1) */
+        }
+      }
+      rms = sqrt (sum_sq / MAX (n_pix, 1u));
+      cost = sum_sq + penalty (E, smooth);
+      /* The curvature penalty's share. */
+      for (int a = 0; a < 2; a++) {
+        double *npp = Npp0 + a * NB * (2 * BAND + 1);
+        const double *Ea = E + a * NB;
+        for (int q = 1; q < NB - 1; q++) {
+          static const double c[3] = { 1.0, -2.0, 1.0 };
+          const double dd = Ea[q - 1] - 2.0 * Ea[q] + Ea[q + 1];
+          for (int u = 0; u < 3; u++) {
+            gp0[a * NB + q - 1 + u] -= smooth * c[u] * dd;
+            for (int v = 0; v < 3; v++)
+              npp[(q - 1 + u) * (2 * BAND + 1) + (v - u) + BAND] += smooth * c[u] * c[v];
+          }
+        }
+      }
+      for (int attempt = 0; attempt < MAX_ATTEMPTS && !accepted; attempt++, lambda *= 10.0) {
+        double trial;
+        memcpy (Ntt, Ntt0, sizeof (double) * (gsize) nt * nt);
+        memcpy (Npp, Npp0, sizeof (double) * band_size);
+        memcpy (gt, gt0, sizeof (double) * nt);
+        for (int i = 0; i < nt; i++)
+          Ntt[i * nt + i] *= 1.0 + lambda;
+        for (int i = 0; i < 2 * NB; i++)
+          Npp[i * (2 * BAND + 1) + BAND] = Npp[i * (2 * BAND + 1) + BAND] * (1.0 + lambda)
+              + 1e-9;
+        /* Eliminate the profile: S = Ntt − Σ Ntp·Npp⁻¹·Npt, rhs = gt − Σ Ntp·Npp⁻¹·gp. */
+        for (int a = 0; a < 2; a++) {
+          double *npp = Npp + a * NB * (2 * BAND + 1);
+          if (!band_cholesky (npp, NB))
+            goto degenerate;
+          memcpy (y + a * NB, gp0 + a * NB, NB * sizeof (double));
+          band_solve (npp, NB, y + a * NB);
+          for (int i = 0; i < nt; i++) {
+            double *yi = Y + (gsize) a * nt * NB + (gsize) i * NB;
+            memcpy (yi, Ntp + (gsize) a * nt * NB + (gsize) i * NB, NB * sizeof (double));
+            band_solve (npp, NB, yi);
+          }
+        }
+        for (int i = 0; i < nt; i++)
+          for (int a = 0; a < 2; a++) {
+            const double *ni = Ntp + (gsize) a * nt * NB + (gsize) i * NB;
+            for (int q = 0; q < NB; q++)
+              gt[i] -= ni[q] * y[a * NB + q];
+            for (int j = 0; j <= i; j++) {
+              const double *yj = Y + (gsize) a * nt * NB + (gsize) j * NB;
+              double sum = 0.0;
+              for (int q = 0; q < NB; q++)
+                sum += ni[q] * yj[q];
+              Ntt[i * nt + j] -= sum;
+              if (j != i)
+                Ntt[j * nt + i] = Ntt[i * nt + j];
+            }
+          }
+        if (!tp_maths_solve_linear (Ntt, gt, nt))
+          goto degenerate;
+        /* gt is the corners' step; the profile's is y − Y·step. */
+        move = 0.0;
+        for (int i = 0; i < nt; i++) {
+          theta1[i] = theta[i] + gt[i];
+          move = MAX (move, fabs (gt[i]));
+        }
+        for (int a = 0; a < 2; a++)
+          for (int q = 0; q < NB; q++) {
+            double step = y[a * NB + q];
+            for (int i = 0; i < nt; i++)
+              step -= Y[(gsize) a * nt * NB + (gsize) i * NB + q] * gt[i];
+            E1[a * NB + q] = E[a * NB + q] + step;
+          }
+        if (!isfinite (move) || !homographies (theta1, n, Hs1))
+          continue;
+        trial = residual_sum (samples, Hs1, E1) + penalty (E1, smooth);
+        if (trial < cost) {
+          double *swap;
+          swap = theta; theta = theta1; theta1 = swap;
+          swap = E; E = E1; E1 = swap;
+          swap = Hs; Hs = Hs1; Hs1 = swap;
+          accepted = TRUE;
+          lambda = MAX (lambda * 0.03, 1e-6);   /* ×10 by the loop's increment */
+        }
+      }
+      if (smooth > SMOOTH) {
+        /* Continuation: a stiff profile first, so that the geometry explains what it can. */
+        smooth = MAX (SMOOTH, smooth * SMOOTH_RATE);
+        continue;
+      }
+      if (!accepted) {
+        last = 0.0;   /* no step lowers the cost: at its minimum */
+        break;
+      }
+      last = move;
+      if (move < CONVERGED_PX) {
+        it++;
+        break;
+      }
+    }
+  }
+  if (!(last < CONVERGED_PX * 10.0)) {
+    g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+        "profile fit: still moving %.2g px after %d steps", last, it);
+    goto out;
+  }
+  for (int k = 0; k < n; k++)
+    memcpy (tags[k].corners, theta + 8 * k, 8 * sizeof (double));
+  if (stats != NULL) {
+    stats->iterations = it;
+    stats->n_samples = (int) samples->len;
+    stats->rms_dn = rms;
+    stats->last_move_px = last;
+  }
+  ok = TRUE;
+  goto out;
+
+degenerate:
+  g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+      "profile fit: the system became degenerate at step %d", it);
+out:
+  g_array_unref (samples);
+  g_free (theta);
+  g_free (E);
+  g_free (cnt);
+  g_free (Hs);
+  g_free (Ntt);
+  g_free (Ntp);
+  g_free (Npp);
+  g_free (gt);
+  g_free (Y);
+  g_free (y);
+  g_free (Ntt0);
+  g_free (Npp0);
+  g_free (gt0);
+  g_free (gp0);
+  g_free (theta1);
+  g_free (E1);
+  g_free (Hs1);
+  return ok;
+}

@@ -1,0 +1,172 @@
+/* SPDX-License-Identifier: LGPL-2.1-or-later */
+/* test-profile.c — the frame's clipped edge profile fitted with the tags' geometry
+ * (lib/core/tp-profile.c) on frames of the array square to the sensor, where the corner fit
+ * keeps the clipped edges' pixel-phase error (docs/REFINEMENT.md, "Edges along the pixel
+ * axes"): the paper's geometry, a 1600² crop (2 × 2 tags), 2 DN of noise, 6 poses, the
+ * pixel-grid blur and the optics' (blur_cells 2). Started from the detector's corners, the
+ * fit's corners and the joint SQPnP pose from them must be within the limits below (≤ 3× what
+ * was measured), and where the frame clips many times nearer the truth than the detector's. */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include "tp-test-util.h"
+#include "tp-profile.h"
+#include <tagpose/tagpose.h>
+#include <tagpose/tagpose-sim.h>
+
+#define CROP_PX 1600
+#define N_POSES 6
+
+typedef struct {
+  double worst_corner_px[2];   /* [0]: the detector's, [1]: the fit's */
+  double worst_xy_um[2], worst_z_um[2];
+} Result;
+
+/* Renders the 3 head-on poses at @exposure (@blur_cells), fits, and fills @res. */
+static void
+measure (double exposure, int blur_cells, Result *res)
+{
+  /* x, y offsets from the crop's centre and z from home, mm; the first three tuned the
+   * profile's smoothness, the last three did not */
+  static const double off[N_POSES][3] = {
+    { 0.1, -0.13, 0.3 }, { 0.37, 0.21, 0.1 }, { -0.52, 0.44, -0.1 },
+    { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 }, { 0.45, -0.4, -0.1 },
+  };
+  GError *error = NULL;
+  char *lut_path = tp_test_data_path ("h811.lut");
+  TpLut *lut = tp_lut_load (lut_path, &error);
+  TpCamera cam;
+  guint8 *img = g_malloc (CROP_PX * CROP_PX);
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  TpDetectorParams dp;
+  TpDetector *det;
+
+  g_assert_no_error (error);
+  tp_camera_init_pinhole (&cam, CROP_PX, CROP_PX, TP_H811_FX_PX, TP_H811_FX_PX,
+      0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
+  tp_detector_params_init (&dp);
+  dp.tracking = FALSE;
+  det = tp_detector_new (&dp, &error);
+  g_assert_no_error (error);
+  memset (res, 0, sizeof *res);
+  for (int i = 0; i < N_POSES; i++) {
+    TpPose truth;
+    TpRenderParams rp;
+    TpProfileTag tags[16];
+    guint8 modules[16][TP_REFINE_MAX_MODULES];
+    TpProfileStats st;
+    int n = 0;
+
+    tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
+        TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, 0, &truth);
+    tp_render_params_init (&rp);
+    rp.exposure = exposure;
+    rp.noise_sigma = 2.0;
+    rp.seed = (i < 3 ? 100 : 197) + i;
+    rp.blur_cells = blur_cells;
+    assert_true (tp_render (lut, &cam, &truth, &rp, img, CROP_PX, &error));
+    assert_true (tp_detector_detect (det, img, CROP_PX, CROP_PX, CROP_PX, dets, NULL, &error));
+    assert_true (dets->len == 4 && dets->len <= G_N_ELEMENTS (tags));
+    for (guint k = 0; k < dets->len; k++) {
+      const TpDetection *d = &g_array_index (dets, TpDetection, k);
+      assert_true (d->refined);
+      memcpy (tags[n].corners, d->corners, sizeof tags[n].corners);
+      assert_true (tp_refine_modules_for ("tag36h11", d->id, modules[n],
+              &tags[n].width_at_border));
+      tags[n].modules = modules[n];
+      n++;
+    }
+    if (!tp_profile_fit (img, CROP_PX, CROP_PX, CROP_PX, tags, n, &st, &error))
+      fail_msg ("pose %d: %s", i, error->message);
+    print_message ("pose %d: %d samples, %d steps, rms %.2f DN\n", i, st.n_samples,
+        st.iterations, st.rms_dn);
+    for (int v = 0; v < 2; v++) {
+      TpJointParams jp;
+      TpJointPose out;
+      for (int k = 0; k < n; k++) {
+        TpDetection *d = &g_array_index (dets, TpDetection, k);
+        const TpLutTag *t = tp_lut_find (lut, d->id);
+        double want[4][2];
+        tp_camera_project (&cam, &truth, &t->corners[0][0], 4, &want[0][0]);
+        if (v == 1) {
+          memcpy (d->corners, tags[k].corners, sizeof d->corners);
+          assert_true (tp_quad_homography ((const double (*)[2]) d->corners, d->H));
+          assert_true (tp_quad_center ((const double (*)[2]) d->corners, d->center));
+        }
+        for (int c = 0; c < 4; c++)
+          res->worst_corner_px[v] = MAX (res->worst_corner_px[v],
+              hypot (d->corners[c][0] - want[c][0], d->corners[c][1] - want[c][1]));
+      }
+      tp_joint_params_init (&jp);
+      assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &cam, lut, &jp,
+              (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
+      for (int a = 0; a < 2; a++)
+        res->worst_xy_um[v] = MAX (res->worst_xy_um[v],
+            1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
+      res->worst_z_um[v] = MAX (res->worst_z_um[v],
+          1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
+      print_message ("  pose %d, %s: z %+.3f um\n", i, v ? "the fit" : "the detector",
+          1e3 * (out.array_in_camera.t[2] - truth.t[2]));
+    }
+  }
+  tp_detector_free (det);
+  g_array_unref (dets);
+  g_free (img);
+  tp_lut_free (lut);
+  g_free (lut_path);
+}
+
+/* @clipped: the detector alone must be many times further off (it is the fit that does it). */
+static void
+check (const char *name, double exposure, int blur_cells, double max_corner_px,
+    double max_xy_um, double max_z_um, gboolean clipped)
+{
+  Result r;
+
+  measure (exposure, blur_cells, &r);
+  print_message ("%s: worst corner %.4f px (detector %.4f), x/y %.4f um (%.4f), z %.3f um "
+      "(%.3f)\n", name, r.worst_corner_px[1], r.worst_corner_px[0], r.worst_xy_um[1],
+      r.worst_xy_um[0], r.worst_z_um[1], r.worst_z_um[0]);
+  if (r.worst_corner_px[1] > max_corner_px || r.worst_xy_um[1] > max_xy_um
+      || r.worst_z_um[1] > max_z_um)
+    fail_msg ("%s: corner %.4f px (limit %g), x/y %.4f um (limit %g), z %.3f um (limit %g)",
+        name, r.worst_corner_px[1], max_corner_px, r.worst_xy_um[1], max_xy_um,
+        r.worst_z_um[1], max_z_um);
+  if (clipped)
+    assert_true (r.worst_z_um[0] > 4.0 * r.worst_z_um[1]);
+}
+
+/* Limits ≤ 3× the measured worst over the 6 poses (corner px, x/y µm, z µm; the detector's in
+ * brackets), 2026-12-25:
+ *   x2               0.013  0.017  0.22   (0.21  0.46  9.5)
+ *   x4               0.036  0.051  0.44   (0.15  0.32  8.1)
+ *   x2, optics blur  0.009  0.010  0.14   (0.10  0.23  5.5)
+ *   x4, optics blur  0.039  0.079  0.19   (0.16  0.33  5.0)
+ *   x1               0.027  0.031  0.23   (0.013 0.014 0.17)  no clipping: the fit is not for it */
+#define PROFILE_TEST(fn, ...) static void fn (void **state) { check (__VA_ARGS__); }
+
+/* name, exposure, blur cells; limits: corner px, x/y µm, z µm; whether the frame clips */
+PROFILE_TEST (test_exposure_2, "x2", 2.0, 1, 0.04, 0.05, 0.6, TRUE)
+PROFILE_TEST (test_exposure_4, "x4", 4.0, 1, 0.1, 0.15, 1.2, TRUE)
+PROFILE_TEST (test_optics_2, "x2, optics blur", 2.0, 2, 0.027, 0.03, 0.4, TRUE)
+PROFILE_TEST (test_optics_4, "x4, optics blur", 4.0, 2, 0.1, 0.2, 0.5, TRUE)
+PROFILE_TEST (test_unclipped, "x1", 1.0, 1, 0.08, 0.09, 0.6, FALSE)
+
+int
+main (void)
+{
+  const struct CMUnitTest tests[] = {
+    cmocka_unit_test (test_exposure_2),
+    cmocka_unit_test (test_exposure_4),
+    cmocka_unit_test (test_optics_2),
+    cmocka_unit_test (test_optics_4),
+    cmocka_unit_test (test_unclipped),
+  };
+  return cmocka_run_group_tests (tests, NULL, NULL);
+}
