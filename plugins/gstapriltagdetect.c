@@ -68,6 +68,7 @@ enum
   PROP_EFFECTIVE_QUAD_DECIMATE,
   PROP_TRACKING,
   PROP_REDETECT_INTERVAL,
+  PROP_FIT_PROFILE,
 };
 
 /* Notified from the streaming thread when it changes. */
@@ -226,6 +227,9 @@ gst_tagpose_apriltag_detect_set_property (GObject * object, guint prop_id,
     case PROP_TRACKING:
       s->tracking = g_value_get_boolean (value);
       break;
+    case PROP_FIT_PROFILE:
+      s->fit_profile = g_value_get_boolean (value);
+      break;
     case PROP_REDETECT_INTERVAL:
       s->redetect_interval = (int) g_value_get_uint (value);
       break;
@@ -284,6 +288,9 @@ gst_tagpose_apriltag_detect_get_property (GObject * object, guint prop_id,
       break;
     case PROP_TRACKING:
       g_value_set_boolean (value, s->tracking);
+      break;
+    case PROP_FIT_PROFILE:
+      g_value_set_boolean (value, s->fit_profile);
       break;
     case PROP_REDETECT_INTERVAL:
       g_value_set_uint (value, (guint) s->redetect_interval);
@@ -666,6 +673,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   GError *error = NULL;
   int n_border_dropped = 0;
   guint saturated, aligned;
+  TpDetectorStats stats;
   gboolean ok;
 
   if (!self->asked_downstream && !ask_downstream_camera (self))
@@ -702,13 +710,15 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   }
 
   g_array_set_size (self->tags, self->detections->len);
+  tp_detector_get_stats (self->detector, &stats);
   saturated = aligned = 0;
   for (guint i = 0; i < self->detections->len; i++) {
     const TpDetection *d = &g_array_index (self->detections, TpDetection, i);
     const gboolean clipped = d->saturated_fraction > OVEREXPOSED_FRACTION;
     tag_from_detection (d, &g_array_index (self->tags, TagposeTag, i));
     saturated += clipped;
-    aligned += clipped
+    /* the profile fit corrects those */
+    aligned += clipped && !stats.profile_fitted
         && tp_quad_axis_sweep_px (d->corners) < TP_REFINE_MIN_AXIS_SWEEP_PX;
   }
   /* Over-exposed frames: one warning per run of them. The bloom correction keeps the poses
@@ -721,7 +731,8 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
               "of those tags have edges along the pixel rows or columns: their poses can be "
               "off by a few micrometres. Lower the exposure, or turn the array or the camera "
               "about the optical axis until every tag edge crosses %.0f px or more of rows or "
-              "columns (1 degree on 350 px tags; twice that when strongly over-exposed).",
+              "columns (1 degree on 350 px tags; twice that when strongly over-exposed), or set "
+              "fit-profile=true.",
               saturated, self->detections->len, aligned, TP_REFINE_MIN_AXIS_SWEEP_PX),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u; an edge "
               "of an over-exposed tag crosses fewer than %.0f px of rows or columns",
@@ -852,6 +863,12 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           "runs when a tag is lost and every redetect-interval frames. Needs refine-corners and "
           "tag16h5, tag25h9, tag36h10 or tag36h11 (otherwise every frame is searched); each "
           "tag's meta says whether it was tracked", defaults.tracking, flags));
+  g_object_class_install_property (gobject_class, PROP_FIT_PROFILE,
+      g_param_spec_boolean ("fit-profile", "Fit the edge profile",
+          "On frames that clip with tag edges near the pixel rows or columns (under 16 px of "
+          "them), fit the frame's clipped edge profile with all its tags' corners and take "
+          "those (the edge fit alone leaves micrometres there; ~0.1 s a frame for 4 tags). "
+          "8-bit frames without lens distortion, 2 or more tags", defaults.fit_profile, flags));
   g_object_class_install_property (gobject_class, PROP_REDETECT_INTERVAL,
       g_param_spec_uint ("redetect-interval", "Redetect interval",
           "With tracking: search the whole frame at least every this many frames, so that a "

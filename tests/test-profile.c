@@ -52,6 +52,7 @@ measure (double exposure, int blur_cells, Result *res)
       0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
   tp_detector_params_init (&dp);
   dp.tracking = FALSE;
+  dp.fit_profile = FALSE;   /* the start: the edge fit's corners */
   det = tp_detector_new (&dp, &error);
   g_assert_no_error (error);
   memset (res, 0, sizeof *res);
@@ -158,6 +159,73 @@ PROFILE_TEST (test_optics_2, "x2, optics blur", 2.0, 2, 0.027, 0.03, 0.4, TRUE)
 PROFILE_TEST (test_optics_4, "x4, optics blur", 4.0, 2, 0.1, 0.2, 0.5, TRUE)
 PROFILE_TEST (test_unclipped, "x1", 1.0, 1, 0.08, 0.09, 0.6, FALSE)
 
+/* Through the detector (TpDetectorParams.fit_profile, asked for): the fit runs on clipped
+ * frames whose tag edges cross fewer than 16 px of rows or columns (0° and 1°; 3°: 23.6 px)
+ * and gives its corners to the joint solve; it does not run where nothing clips. */
+static void
+test_through_detector (void **state)
+{
+  static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
+  static const struct { double exposure, rz; gboolean fits; } cases[] = {
+    { 2.0, 0.0, TRUE }, { 1.0, 0.0, FALSE }, { 2.0, 1.0, TRUE }, { 2.0, 3.0, FALSE },
+  };
+  GError *error = NULL;
+  char *lut_path = tp_test_data_path ("h811.lut");
+  TpLut *lut = tp_lut_load (lut_path, &error);
+  TpCamera cam;
+  guint8 *img = g_malloc (CROP_PX * CROP_PX);
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+
+  g_assert_no_error (error);
+  tp_camera_init_pinhole (&cam, CROP_PX, CROP_PX, TP_H811_FX_PX, TP_H811_FX_PX,
+      0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
+  for (guint c = 0; c < G_N_ELEMENTS (cases); c++) {
+    TpDetectorParams dp;
+    TpDetector *det;
+    double worst_xy = 0.0, worst_z = 0.0;
+
+    tp_detector_params_init (&dp);
+    dp.tracking = FALSE;
+    assert_false (dp.fit_profile);   /* not yet the default */
+    dp.fit_profile = TRUE;
+    det = tp_detector_new (&dp, &error);
+    g_assert_no_error (error);
+    for (int i = 0; i < 3; i++) {
+      TpPose truth;
+      TpRenderParams rp;
+      TpDetectorStats st;
+      TpJointParams jp;
+      TpJointPose out;
+      tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
+          TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, cases[c].rz, &truth);
+      tp_render_params_init (&rp);
+      rp.exposure = cases[c].exposure;
+      rp.noise_sigma = 2.0;
+      rp.seed = 300 + i;
+      assert_true (tp_render (lut, &cam, &truth, &rp, img, CROP_PX, &error));
+      assert_true (tp_detector_detect (det, img, CROP_PX, CROP_PX, CROP_PX, dets, NULL, &error));
+      tp_detector_get_stats (det, &st);
+      assert_int_equal (st.profile_fitted, cases[c].fits);
+      tp_joint_params_init (&jp);
+      assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &cam, lut, &jp,
+              (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
+      for (int a = 0; a < 2; a++)
+        worst_xy = MAX (worst_xy, 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
+      worst_z = MAX (worst_z, 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
+    }
+    print_message ("exposure x%g, rz %g°: fitted %d, worst x/y %.4f um, z %.3f um\n",
+        cases[c].exposure, cases[c].rz, cases[c].fits, worst_xy, worst_z);
+    /* the detector's own limits where it fits (test-imaging's at 1°), the fit's head-on */
+    assert_true (worst_xy <= 0.06);
+    assert_true (worst_z <= 0.8);
+    tp_detector_free (det);
+  }
+  g_array_unref (dets);
+  g_free (img);
+  tp_lut_free (lut);
+  g_free (lut_path);
+}
+
 int
 main (void)
 {
@@ -167,6 +235,7 @@ main (void)
     cmocka_unit_test (test_optics_2),
     cmocka_unit_test (test_optics_4),
     cmocka_unit_test (test_unclipped),
+    cmocka_unit_test (test_through_detector),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

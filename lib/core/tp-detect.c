@@ -11,6 +11,7 @@
 #include <apriltag/apriltag.h>
 #include "tp-family.h"
 #include "tp-maths.h"
+#include "tp-profile.h"
 #include <tagpose/tp-refine.h>
 
 /* Re-centring passes of the corner fit, at most (tp-refine's default is 2). */
@@ -90,6 +91,7 @@ tp_detector_params_init (TpDetectorParams *p)
   p->border_px = 4.0;
   p->refine_corners = TRUE;
   p->correct_bloom = TRUE;
+  p->fit_profile = FALSE;
   p->camera = NULL;
   p->tracking = TRUE;
   p->redetect_interval = TP_DETECT_DEFAULT_REDETECT_INTERVAL;
@@ -578,6 +580,80 @@ pool_bloom (const TpDetector *det, GArray *dets)
     d->bloom_px = pooled[i];
   }
   g_free (own);
+}
+
+/* Fits the frame's clipped edge profile with its tags' corners (tp-profile.h) when a tag clips
+ * with an edge near a pixel axis (under PROFILE_MAX_SWEEP_PX of rows or columns), where the
+ * window sum keeps the clipped edges' pixel-phase error, and takes those corners unless the fit fails or moves a corner by more than
+ * PROFILE_MAX_MOVE_PX (then the frame keeps the edge fit's). 8-bit frames without lens
+ * distortion, PROFILE_MIN_TAGS or more tags, for now. */
+#define PROFILE_MIN_SATURATION 0.01     /* a tag clips: apriltagdetect's over-exposure share */
+#define PROFILE_MAX_MOVE_PX 0.5       /* the edge fit's corners are off by at most ~0.2 px there */
+#define PROFILE_MIN_TAGS 2            /* one tag's boundaries may all sit at one phase */
+#define PROFILE_MAX_SWEEP_PX 16.0      /* an edge that crosses fewer rows or columns (2° on the
+                                          paper's 450 px tags) keeps the window sum's phase
+                                          error (tests/test-imaging.c: 1° leaves 0.27 µm, 0° 5 µm) */
+
+static const TpCamera *distortion_of (const TpDetector *det);
+
+static void
+fit_profile (TpDetector *det, const Frame *f, GArray *dets)
+{
+  const guint n = dets->len;
+  TpProfileTag *tags;
+  guint8 (*modules)[TP_REFINE_MAX_MODULES];
+  guint *index, m = 0;
+  gboolean aligned = FALSE;
+
+  if (f->bits != 0 || distortion_of (det) != NULL || n < PROFILE_MIN_TAGS)
+    return;
+  for (guint i = 0; i < n; i++) {
+    const TpDetection *d = &g_array_index (dets, TpDetection, i);
+    aligned = aligned || (d->refined && d->saturated_fraction > PROFILE_MIN_SATURATION
+        && tp_quad_axis_sweep_px (d->corners) < PROFILE_MAX_SWEEP_PX);
+  }
+  if (!aligned)
+    return;
+  tags = g_new (TpProfileTag, n);
+  modules = g_malloc (sizeof *modules * n);
+  index = g_new (guint, n);
+  for (guint i = 0; i < n; i++) {
+    const TpDetection *d = &g_array_index (dets, TpDetection, i);
+    int w;
+    if (!d->refined || !tp_family_modules (det->family, d->id, modules[m], TP_REFINE_MAX_MODULES,
+            &w))
+      continue;
+    memcpy (tags[m].corners, d->corners, sizeof tags[m].corners);
+    tags[m].modules = modules[m];
+    tags[m].width_at_border = w;
+    index[m++] = i;
+  }
+  if (m >= PROFILE_MIN_TAGS && tp_profile_fit (f->data, f->width, f->height, f->stride, tags, (int) m, NULL,
+          NULL)) {
+    double worst = 0.0;
+    for (guint k = 0; k < m; k++) {
+      const TpDetection *d = &g_array_index (dets, TpDetection, index[k]);
+      for (int c = 0; c < 4; c++)
+        worst = MAX (worst, hypot (tags[k].corners[c][0] - d->corners[c][0],
+                tags[k].corners[c][1] - d->corners[c][1]));
+    }
+    if (worst <= PROFILE_MAX_MOVE_PX) {
+      for (guint k = 0; k < m; k++) {
+        TpDetection *d = &g_array_index (dets, TpDetection, index[k]);
+        double H[9], centre[2];
+        if (!tp_quad_homography ((const double (*)[2]) tags[k].corners, H)
+            || !tp_quad_center ((const double (*)[2]) tags[k].corners, centre))
+          continue;
+        memcpy (d->corners, tags[k].corners, sizeof d->corners);
+        memcpy (d->H, H, sizeof H);
+        memcpy (d->center, centre, sizeof centre);
+      }
+      det->stats.profile_fitted = TRUE;
+    }
+  }
+  g_free (tags);
+  g_free (modules);
+  g_free (index);
 }
 
 /* ---- The per-tag work, on the calling thread and the detector's helpers ---- */
@@ -1482,6 +1558,8 @@ detect_frame (TpDetector *det, const guint8 *data8, int stride8, const Frame *fr
   }
   if (det->params.refine_corners && det->params.correct_bloom)
     pool_bloom (det, out);
+  if (det->params.refine_corners && det->params.correct_bloom && det->params.fit_profile)
+    fit_profile (det, frame, out);
   /* The tags to track, and for auto decimation the tags the next frame is compared with. */
   remember_tracks (det, out, width, height);
 

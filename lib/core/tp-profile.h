@@ -1,7 +1,7 @@
 /* SPDX-License-Identifier: LGPL-2.1-or-later */
 /* tp-profile.h — a frame's clipped edge profile and its tags' geometry, fitted together
- * (docs/REFINEMENT.md, "Edges along the pixel axes"). Internal; the detector does not use it
- * yet.
+ * (docs/REFINEMENT.md, "Edges along the pixel axes"). Internal: tp-detect runs it on frames
+ * that clip with edges near the pixel axes (TpDetectorParams.fit_profile).
  *
  * Where the camera clips, where an edge falls between pixels changes how far the window sum
  * (tp-refine.c) moves it, and an edge along a pixel axis keeps that error. This fit does not

@@ -79,6 +79,16 @@ typedef struct {
   int redetect_interval;     /* with tracking: libapriltag searches at least every this many
                                 frames, >= 0 (1: every frame, 0: only when a tag is lost);
                                 default TP_DETECT_DEFAULT_REDETECT_INTERVAL */
+  gboolean fit_profile;      /* with correct_bloom, 8-bit frames without lens distortion: on
+                                frames where a tag clips with an edge near the pixel rows or
+                                columns (it crosses fewer than 16 px of them: 2° on 450 px
+                                tags), fit the frame's clipped edge profile with all its tags'
+                                corners and take those corners (docs/REFINEMENT.md, "Edges along
+                                the pixel axes": the edge fit alone leaves µm there); needs 2 or
+                                more tags, ~0.1 s a frame for 4; default FALSE (a frame whose
+                                boundaries all sit at one sub-pixel phase, e.g. modules of a
+                                whole number of px, does not pin the profile; nothing checks
+                                that yet) */
 } TpDetectorParams;
 
 /* Frames from one full search to the next while every tag is tracked: a tag entering the view
@@ -177,6 +187,7 @@ typedef struct {
   double search_s;          /* libapriltag's search (all of auto's tries), s */
   double fit_s;             /* the per-tag work: edge fits, id checks, saturation, bloom, s */
   double total_s;           /* the whole call, s */
+  gboolean profile_fitted;  /* the corners are fit_profile's (it ran and was kept) */
 } TpDetectorStats;
 
 /* Fills @stats (caller-owned) for the last tp_detector_detect() or _u16(); zeros before the
