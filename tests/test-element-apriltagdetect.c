@@ -797,6 +797,80 @@ test_overexposed_axis_aligned (void **state)
   tp_lut_free (lut);
 }
 
+/* fit-profile=true on the paper's geometry square to the sensor at exposure ×2 (a 1600² crop,
+ * 2 × 2 tags): the frame's profile fit gives the corners, so the warning is the plain
+ * over-exposure one, and the corners are those of the truth to 0.05 px (the edge fit alone is
+ * 0.1–0.2 px off there; tests/test-profile.c measures the poses). */
+static void
+test_fit_profile (void **state)
+{
+  const int size = 1600;
+  GError *error = NULL;
+  char *lut_path = tp_test_data_path ("h811.lut");
+  TpLut *lut = tp_lut_load (lut_path, &error);
+  TpCamera cam;
+  TpPose pose;
+  TpRenderParams rp;
+  guint8 *plane = g_malloc ((gsize) size * size);
+  GstHarness *h = gst_harness_new ("apriltagdetect");
+  GstBus *bus = gst_bus_new ();
+  char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
+      size, size);
+  const TagposeDetectionMeta *meta;
+  GstBuffer *out;
+  GstMessage *msg;
+  double worst = 0.0;
+  int n_warnings = 0;
+
+  g_assert_no_error (error);
+  g_object_set (h->element, "fit-profile", TRUE, NULL);
+  gst_element_set_bus (h->element, bus);
+  gst_harness_set_src_caps_str (h, caps);
+  tp_camera_init_pinhole (&cam, size, size, TP_H811_FX_PX, TP_H811_FX_PX, 0.5 * (size - 1),
+      0.5 * (size - 1));
+  tp_pose_from_xyz_euler_deg (-1.85 + 0.1, -1.85 - 0.13, TP_H811_HOME_DISTANCE_MM + 0.3, 0, 0,
+      0, &pose);
+  tp_render_params_init (&rp);
+  rp.exposure = 2.0;
+  rp.noise_sigma = 2.0;
+  rp.seed = 100;
+  assert_true (tp_render (lut, &cam, &pose, &rp, plane, size, &error));
+  out = push_pull (h, gst_buffer_new_memdup (plane, (gsize) size * size));
+  meta = gst_buffer_get_tagpose_detection_meta (out);
+  assert_non_null (meta);
+  assert_int_equal (meta->n_tags, 4);
+  for (guint k = 0; k < meta->n_tags; k++) {
+    const TpLutTag *t = tp_lut_find (lut, meta->tags[k].id);
+    double want[4][2];
+    assert_non_null (t);
+    tp_camera_project (&cam, &pose, &t->corners[0][0], 4, &want[0][0]);
+    for (int c = 0; c < 4; c++)
+      worst = MAX (worst, hypot (meta->tags[k].corners[c][0] - want[c][0],
+              meta->tags[k].corners[c][1] - want[c][1]));
+  }
+  print_message ("fit-profile: worst corner %.4f px\n", worst);
+  assert_true (worst < 0.05);
+  gst_buffer_unref (out);
+  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
+    GError *w = NULL;
+    gst_message_parse_warning (msg, &w, NULL);
+    assert_non_null (strstr (w->message, "over-exposed"));
+    assert_null (strstr (w->message, "pixel rows or columns"));
+    g_error_free (w);
+    gst_message_unref (msg);
+    n_warnings++;
+  }
+  assert_int_equal (n_warnings, 1);
+
+  gst_element_set_bus (h->element, NULL);
+  gst_object_unref (bus);
+  gst_harness_teardown (h);
+  g_free (caps);
+  g_free (plane);
+  tp_lut_free (lut);
+  g_free (lut_path);
+}
+
 /* A camera file that cannot be read fails the start with an error naming it. */
 static void
 test_camera_bad_file (void **state)
@@ -1607,6 +1681,7 @@ main (int argc, char **argv)
     cmocka_unit_test (test_camera_lens_model),
     cmocka_unit_test (test_overexposed_frames),
     cmocka_unit_test (test_overexposed_axis_aligned),
+    cmocka_unit_test (test_fit_profile),
     cmocka_unit_test (test_camera_from_pnp),
     cmocka_unit_test (test_camera_bad_file),
     cmocka_unit_test (test_frames_libapriltag_cannot_take),
