@@ -667,8 +667,45 @@ test_camera_from_pnp (void **state)
 
 /* ---- Over-exposure: the bloom and the saturation in the meta, one warning per run ---- */
 
+/* Pops @bus's warnings, each an over-exposure one that holds @must and not @must_not (either
+ * may be NULL), and returns how many. */
+static int
+pop_overexposure_warnings (GstBus *bus, const char *must, const char *must_not)
+{
+  GstMessage *msg;
+  int n = 0;
+
+  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
+    GError *w = NULL;
+    gst_message_parse_warning (msg, &w, NULL);
+    print_message ("warning: %s\n", w->message);
+    assert_non_null (strstr (w->message, "over-exposed"));
+    if (must != NULL)
+      assert_non_null (strstr (w->message, must));
+    if (must_not != NULL)
+      assert_null (strstr (w->message, must_not));
+    g_error_free (w);
+    gst_message_unref (msg);
+    n++;
+  }
+  return n;
+}
+
+/* Detaches @bus from the harness's element and frees both. */
 static void
-test_overexposed_frames (void **state)
+release_harness (GstHarness *h, GstBus *bus)
+{
+  gst_element_set_bus (h->element, NULL);
+  gst_object_unref (bus);
+  gst_harness_teardown (h);
+}
+
+/* Pushes one 20 mm tag at @rz_deg about the axis (4° and −3° of tilt unless @square) through
+ * apriltagdetect at each of the @n @exposure values: the meta's bloom and saturation, and
+ * @want_warnings over-exposure warnings that hold @must and not @must_not. */
+static void
+run_exposures (const double *exposure, int n, gboolean square, double rz_deg, const char *must,
+    const char *must_not, int want_warnings)
 {
   GError *error = NULL;
   TpCamera cam;
@@ -680,16 +717,12 @@ test_overexposed_frames (void **state)
   GstBus *bus = gst_bus_new ();
   char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
       LENS_WIDTH, LENS_HEIGHT);
-  /* Two runs of over-exposed frames, a correctly exposed one between them. */
-  const double exposure[] = { 2.0, 2.0, 1.0, 2.0 };
-  int n_warnings = 0;
-  GstMessage *msg;
 
   gst_element_set_bus (h->element, bus);
   gst_harness_set_src_caps_str (h, caps);
   tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 600, 600, 159.5, 119.5);
-  tp_pose_from_xyz_euler_deg (0.5, -0.3, 100, 4, -3, 9, &pose);
-  for (guint f = 0; f < G_N_ELEMENTS (exposure); f++) {
+  tp_pose_from_xyz_euler_deg (0.5, -0.3, 100, square ? 0 : 4, square ? 0 : -3, rz_deg, &pose);
+  for (int f = 0; f < n; f++) {
     GstBuffer *out;
     const TagposeDetectionMeta *meta;
 
@@ -701,8 +734,11 @@ test_overexposed_frames (void **state)
     assert_non_null (meta);
     assert_int_equal (meta->n_tags, 1);
     assert_true (meta->tags[0].refined);
-    print_message ("exposure x%g: bloom %.4f px, %.1f %% clipped at the edges\n", exposure[f],
-        meta->tags[0].bloom_px, 100.0 * meta->tags[0].saturated_fraction);
+    print_message ("exposure x%g: bloom %.4f px, %.1f %% clipped at the edges, edges across "
+        "%.1f px of rows or columns\n", exposure[f], meta->tags[0].bloom_px,
+        100.0 * meta->tags[0].saturated_fraction, tp_quad_axis_sweep_px (meta->tags[0].corners));
+    if (square)
+      assert_true (tp_quad_axis_sweep_px (meta->tags[0].corners) < 1.0);
     if (exposure[f] > 1.0) {
       /* White at 440 DN before clipping, 0.8 px of blur: the edges move ~0.6 px. */
       assert_true (meta->tags[0].bloom_px > 0.3 && meta->tags[0].bloom_px < 1.0);
@@ -713,25 +749,21 @@ test_overexposed_frames (void **state)
     }
     gst_buffer_unref (out);
   }
-
-  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
-    GError *w = NULL;
-    gst_message_parse_warning (msg, &w, NULL);
-    assert_non_null (strstr (w->message, "over-exposed"));
-    /* turned 9° about the axis: its edges sweep ~19 px of rows and columns */
-    assert_null (strstr (w->message, "pixel rows or columns"));
-    g_error_free (w);
-    gst_message_unref (msg);
-    n_warnings++;
-  }
-  assert_int_equal (n_warnings, 2);
-
-  gst_element_set_bus (h->element, NULL);
-  gst_object_unref (bus);
-  gst_harness_teardown (h);
+  assert_int_equal (pop_overexposure_warnings (bus, must, must_not), want_warnings);
+  release_harness (h, bus);
   g_free (caps);
   g_free (plane);
   tp_lut_free (lut);
+}
+
+/* Two runs of over-exposed frames, a correctly exposed one between them: one warning each. The
+ * tag is turned 9° about the axis (its edges cross ~19 px of rows and columns): no advice. */
+static void
+test_overexposed_frames (void **state)
+{
+  const double exposure[] = { 2.0, 2.0, 1.0, 2.0 };
+
+  run_exposures (exposure, G_N_ELEMENTS (exposure), FALSE, 9.0, NULL, "pixel rows or columns", 2);
 }
 
 /* An over-exposed tag square to the sensor: its edges lie along the pixel rows and columns, where
@@ -740,61 +772,12 @@ test_overexposed_frames (void **state)
 static void
 test_overexposed_axis_aligned (void **state)
 {
-  GError *error = NULL;
-  TpCamera cam;
-  TpPose pose;
-  TpRenderParams rp;
-  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, TAG_ID, &error);
-  guint8 *plane = g_malloc (LENS_WIDTH * LENS_HEIGHT);
-  GstHarness *h = gst_harness_new ("apriltagdetect");
-  GstBus *bus = gst_bus_new ();
-  char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
-      LENS_WIDTH, LENS_HEIGHT);
   const double exposure[] = { 1.0, 2.0, 2.0 };
-  int n_warnings = 0;
-  GstMessage *msg;
 
-  gst_element_set_bus (h->element, bus);
-  gst_harness_set_src_caps_str (h, caps);
-  tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 600, 600, 159.5, 119.5);
-  tp_pose_from_xyz_euler_deg (0.5, -0.3, 100, 0, 0, 0, &pose);
-  for (guint f = 0; f < G_N_ELEMENTS (exposure); f++) {
-    GstBuffer *out;
-    const TagposeDetectionMeta *meta;
-
-    tp_render_params_init (&rp);
-    rp.exposure = exposure[f];
-    assert_true (tp_render (lut, &cam, &pose, &rp, plane, LENS_WIDTH, &error));
-    out = push_pull (h, gst_buffer_new_memdup (plane, LENS_WIDTH * LENS_HEIGHT));
-    meta = gst_buffer_get_tagpose_detection_meta (out);
-    assert_non_null (meta);
-    assert_int_equal (meta->n_tags, 1);
-    assert_true (meta->tags[0].refined);
-    assert_true (tp_quad_axis_sweep_px (meta->tags[0].corners) < 1.0);
-    gst_buffer_unref (out);
-  }
-  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
-    GError *w = NULL;
-    gst_message_parse_warning (msg, &w, NULL);
-    print_message ("warning: %s\n", w->message);
-    assert_non_null (strstr (w->message, "over-exposed"));
-    assert_non_null (strstr (w->message, "1 of those tags have edges along the pixel rows or "
-            "columns"));
-    assert_non_null (strstr (w->message, "turn the array or the camera about the optical axis "
-            "until every tag edge crosses 6 px or more of rows or columns"));
-    g_error_free (w);
-    gst_message_unref (msg);
-    n_warnings++;
-  }
-  /* one run of over-exposed frames */
-  assert_int_equal (n_warnings, 1);
-
-  gst_element_set_bus (h->element, NULL);
-  gst_object_unref (bus);
-  gst_harness_teardown (h);
-  g_free (caps);
-  g_free (plane);
-  tp_lut_free (lut);
+  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, "1 of those tags have edges "
+      "along the pixel rows or columns: their poses can be off by a few micrometres. Lower the "
+      "exposure, or turn the array or the camera about the optical axis until every tag edge "
+      "crosses 6 px or more of rows or columns", NULL, 1);
 }
 
 /* fit-profile=true on the paper's geometry square to the sensor at exposure ×2 (a 1600² crop,
@@ -818,9 +801,7 @@ test_fit_profile (void **state)
       size, size);
   const TagposeDetectionMeta *meta;
   GstBuffer *out;
-  GstMessage *msg;
   double worst = 0.0;
-  int n_warnings = 0;
 
   g_assert_no_error (error);
   g_object_set (h->element, "fit-profile", TRUE, NULL);
@@ -851,20 +832,8 @@ test_fit_profile (void **state)
   print_message ("fit-profile: worst corner %.4f px\n", worst);
   assert_true (worst < 0.05);
   gst_buffer_unref (out);
-  while ((msg = gst_bus_pop_filtered (bus, GST_MESSAGE_WARNING)) != NULL) {
-    GError *w = NULL;
-    gst_message_parse_warning (msg, &w, NULL);
-    assert_non_null (strstr (w->message, "over-exposed"));
-    assert_null (strstr (w->message, "pixel rows or columns"));
-    g_error_free (w);
-    gst_message_unref (msg);
-    n_warnings++;
-  }
-  assert_int_equal (n_warnings, 1);
-
-  gst_element_set_bus (h->element, NULL);
-  gst_object_unref (bus);
-  gst_harness_teardown (h);
+  assert_int_equal (pop_overexposure_warnings (bus, NULL, "pixel rows or columns"), 1);
+  release_harness (h, bus);
   g_free (caps);
   g_free (plane);
   tp_lut_free (lut);

@@ -23,6 +23,21 @@
 #define CROP_PX 1600
 #define N_POSES 6
 
+/* The paper's LUT (owned by the caller) and the crop's pinhole camera. */
+static TpLut *
+load_crop (TpCamera *cam)
+{
+  GError *error = NULL;
+  char *lut_path = tp_test_data_path ("h811.lut");
+  TpLut *lut = tp_lut_load (lut_path, &error);
+
+  g_assert_no_error (error);
+  g_free (lut_path);
+  tp_camera_init_pinhole (cam, CROP_PX, CROP_PX, TP_H811_FX_PX, TP_H811_FX_PX,
+      0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
+  return lut;
+}
+
 typedef struct {
   double worst_corner_px[2];   /* [0]: the detector's, [1]: the fit's */
   double worst_xy_um[2], worst_z_um[2];
@@ -39,17 +54,13 @@ measure (double exposure, int blur_cells, Result *res)
     { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 }, { 0.45, -0.4, -0.1 },
   };
   GError *error = NULL;
-  char *lut_path = tp_test_data_path ("h811.lut");
-  TpLut *lut = tp_lut_load (lut_path, &error);
   TpCamera cam;
+  TpLut *lut = load_crop (&cam);
   guint8 *img = g_malloc (CROP_PX * CROP_PX);
   GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
   TpDetectorParams dp;
   TpDetector *det;
 
-  g_assert_no_error (error);
-  tp_camera_init_pinhole (&cam, CROP_PX, CROP_PX, TP_H811_FX_PX, TP_H811_FX_PX,
-      0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
   tp_detector_params_init (&dp);
   dp.tracking = FALSE;
   dp.fit_profile = FALSE;   /* the start: the edge fit's corners */
@@ -120,7 +131,6 @@ measure (double exposure, int blur_cells, Result *res)
   g_array_unref (dets);
   g_free (img);
   tp_lut_free (lut);
-  g_free (lut_path);
 }
 
 /* @clipped: the detector alone must be many times further off (it is the fit that does it). */
@@ -170,15 +180,11 @@ test_through_detector (void **state)
     { 2.0, 0.0, TRUE }, { 1.0, 0.0, FALSE }, { 2.0, 1.0, TRUE }, { 2.0, 3.0, FALSE },
   };
   GError *error = NULL;
-  char *lut_path = tp_test_data_path ("h811.lut");
-  TpLut *lut = tp_lut_load (lut_path, &error);
   TpCamera cam;
+  TpLut *lut = load_crop (&cam);
   guint8 *img = g_malloc (CROP_PX * CROP_PX);
   GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
 
-  g_assert_no_error (error);
-  tp_camera_init_pinhole (&cam, CROP_PX, CROP_PX, TP_H811_FX_PX, TP_H811_FX_PX,
-      0.5 * (CROP_PX - 1), 0.5 * (CROP_PX - 1));
   for (guint c = 0; c < G_N_ELEMENTS (cases); c++) {
     TpDetectorParams dp;
     TpDetector *det;
@@ -223,7 +229,6 @@ test_through_detector (void **state)
   g_array_unref (dets);
   g_free (img);
   tp_lut_free (lut);
-  g_free (lut_path);
 }
 
 int
