@@ -77,8 +77,6 @@ static GParamSpec *effective_quad_decimate_pspec;
 
 #define MAX_NTHREADS 256
 
-/* A tag is over-exposed when more than this share of the pixels near its edges clip. */
-#define OVEREXPOSED_FRACTION 0.01
 
 /* The widest GRAY16 samples: 16 significant bits. */
 #define MAX_BIT_DEPTH 16
@@ -672,8 +670,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   LumaPlane luma;
   GError *error = NULL;
   int n_border_dropped = 0;
-  guint saturated, aligned;
-  TpDetectorStats stats;
+  guint saturated;
   gboolean ok;
 
   if (!self->asked_downstream && !ask_downstream_camera (self))
@@ -710,21 +707,25 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   }
 
   g_array_set_size (self->tags, self->detections->len);
-  tp_detector_get_stats (self->detector, &stats);
-  saturated = aligned = 0;
+  saturated = 0;
   for (guint i = 0; i < self->detections->len; i++) {
     const TpDetection *d = &g_array_index (self->detections, TpDetection, i);
-    const gboolean clipped = d->saturated_fraction > OVEREXPOSED_FRACTION;
     tag_from_detection (d, &g_array_index (self->tags, TagposeTag, i));
-    saturated += clipped;
-    /* the profile fit corrects those */
-    aligned += clipped && !stats.profile_fitted
-        && tp_quad_axis_sweep_px (d->corners) < TP_REFINE_MIN_AXIS_SWEEP_PX;
+    saturated += d->saturated_fraction > TP_DETECT_OVEREXPOSED_FRACTION;
   }
   /* Over-exposed frames: one warning per run of them. The bloom correction keeps the poses
    * right, but clipped edges carry less information, and an edge along the pixel rows or
-   * columns keeps the error of where it falls between them (docs/REFINEMENT.md). */
+   * columns keeps the error of where it falls between them (docs/REFINEMENT.md) unless the
+   * frame's profile fit took the corners. */
   if (saturated > 0 && !self->overexposed) {
+    TpDetectorStats stats;
+    guint aligned = 0;
+    tp_detector_get_stats (self->detector, &stats);
+    for (guint i = 0; i < self->detections->len && !stats.profile_fitted; i++) {
+      const TpDetection *d = &g_array_index (self->detections, TpDetection, i);
+      aligned += d->saturated_fraction > TP_DETECT_OVEREXPOSED_FRACTION
+          && tp_quad_axis_sweep_px (d->corners) < TP_REFINE_MIN_AXIS_SWEEP_PX;
+    }
     if (aligned > 0)
       GST_ELEMENT_WARNING (self, STREAM, FAILED,
           ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges) and %u "
@@ -736,7 +737,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
               saturated, self->detections->len, aligned, TP_REFINE_MIN_AXIS_SWEEP_PX),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u; an edge "
               "of an over-exposed tag crosses fewer than %.0f px of rows or columns",
-              100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
+              100.0 * TP_DETECT_OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
               luma.bits > 0 ? (1u << luma.bits) - 1u : 255u, TP_REFINE_MIN_AXIS_SWEEP_PX));
     else
       GST_ELEMENT_WARNING (self, STREAM, FAILED,
@@ -744,7 +745,7 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
               "are corrected, lower the exposure for less noise.", saturated,
               self->detections->len),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u",
-              100.0 * OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
+              100.0 * TP_DETECT_OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
               luma.bits > 0 ? (1u << luma.bits) - 1u : 255u));
   }
   self->overexposed = saturated > 0;

@@ -584,10 +584,9 @@ pool_bloom (const TpDetector *det, GArray *dets)
 
 /* Fits the frame's clipped edge profile with its tags' corners (tp-profile.h) when a tag clips
  * with an edge near a pixel axis (under PROFILE_MAX_SWEEP_PX of rows or columns), where the
- * window sum keeps the clipped edges' pixel-phase error, and takes those corners unless the fit fails or moves a corner by more than
- * PROFILE_MAX_MOVE_PX (then the frame keeps the edge fit's). 8-bit frames without lens
- * distortion, PROFILE_MIN_TAGS or more tags, for now. */
-#define PROFILE_MIN_SATURATION 0.01     /* a tag clips: apriltagdetect's over-exposure share */
+ * window sum keeps the clipped edges' pixel-phase error, and takes those corners unless the fit
+ * fails or moves a corner by more than PROFILE_MAX_MOVE_PX (then the frame keeps the edge
+ * fit's). 8-bit frames without lens distortion, PROFILE_MIN_TAGS or more tags, for now. */
 #define PROFILE_MAX_MOVE_PX 0.5       /* the edge fit's corners are off by at most ~0.2 px there */
 #define PROFILE_MIN_TAGS 2            /* one tag's boundaries may all sit at one phase */
 #define PROFILE_MAX_SWEEP_PX 16.0      /* an edge that crosses fewer rows or columns (2° on the
@@ -609,7 +608,7 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
     return;
   for (guint i = 0; i < n; i++) {
     const TpDetection *d = &g_array_index (dets, TpDetection, i);
-    aligned = aligned || (d->refined && d->saturated_fraction > PROFILE_MIN_SATURATION
+    aligned = aligned || (d->refined && d->saturated_fraction > TP_DETECT_OVEREXPOSED_FRACTION
         && tp_quad_axis_sweep_px (d->corners) < PROFILE_MAX_SWEEP_PX);
   }
   if (!aligned)
@@ -628,8 +627,8 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
     tags[m].width_at_border = w;
     index[m++] = i;
   }
-  if (m >= PROFILE_MIN_TAGS && tp_profile_fit (f->data, f->width, f->height, f->stride, tags, (int) m, NULL,
-          NULL)) {
+  if (m >= PROFILE_MIN_TAGS
+      && tp_profile_fit (f->data, f->width, f->height, f->stride, tags, (int) m, NULL, NULL)) {
     double worst = 0.0;
     for (guint k = 0; k < m; k++) {
       const TpDetection *d = &g_array_index (dets, TpDetection, index[k]);

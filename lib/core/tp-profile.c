@@ -30,7 +30,7 @@
 #define NB ((int) (2.0 * U_MAX / TP_PROFILE_KNOT_PX + 0.5) + 1)
 #define CELL_FROM 0.3                            /* the middle of each module's boundary: */
 #define CELL_TO 0.7                              /* away from the modules' corners */
-#define SMOOTH 10                              /* curvature weight, per DN² of residual */
+#define SMOOTH 10                                /* curvature weight, per DN² of residual */
 #define SMOOTH_START 1e4                         /* continuation: from a stiff profile */
 #define SMOOTH_RATE 0.5                          /* per step, down to SMOOTH */
 #define DAMPING 0.1                              /* Levenberg's, relative to the diagonal */

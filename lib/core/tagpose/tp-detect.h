@@ -113,6 +113,9 @@ TP_API int tp_detector_threads (const TpDetectorParams *p);
 /* Half-width of the band around a tag's quad edges whose clipped pixels
  * TpDetection.saturated_fraction counts, px. */
 #define TP_DETECT_SATURATION_BAND_PX 4
+/* A tag is over-exposed when more than this share of those pixels clip
+ * (TpDetection.saturated_fraction): apriltagdetect's warning and the profile fit go by it. */
+#define TP_DETECT_OVEREXPOSED_FRACTION 0.01
 
 /* Fills @p with the defaults: tag36h11, QD 0 (auto), NT 0 (all cores), sigma 0, refine on,
  * sharpening 0.25, max hamming 2, min margin 0, border 4 px, corner refinement and bloom
