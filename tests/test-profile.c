@@ -231,6 +231,75 @@ test_through_detector (void **state)
   tp_lut_free (lut);
 }
 
+/* One small tag square to the sensor (tests/test-element-apriltagdetect.c's frame: a 20 mm tag
+ * at 100 mm, 15.0 px modules, so each axis's boundaries sit at two sub-pixel phases) at ×2,
+ * without noise and with 2 DN. The start profile binned from such pixels was a staircase; its
+ * curvature penalty drove the first step and threw the corners 1e11 px away on 4 of 6
+ * noise-free poses, and the fit said it converged. Measured worst of 3 poses, 2026-12-25:
+ * 0.0041 px without noise, 0.0128 px with (the edge fit alone 0.070). */
+static void
+test_one_tag (void **state)
+{
+  const double noise[2] = { 0.0, 2.0 }, limit_px[2] = { 0.012, 0.035 };
+  GError *error = NULL;
+  TpLut *lut = tp_lut_new_grid ("tag36h11", "mm", 1, 1, 20.0, 2.0, 42, &error);
+  TpCamera cam;
+  guint8 *img = g_malloc (320 * 240);
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  TpDetectorParams dp;
+  TpDetector *det;
+
+  g_assert_no_error (error);
+  tp_camera_init_pinhole (&cam, 320, 240, 600, 600, 159.5, 119.5);
+  tp_detector_params_init (&dp);
+  dp.tracking = FALSE;
+  dp.fit_profile = FALSE;   /* the start: the edge fit's corners */
+  det = tp_detector_new (&dp, &error);
+  g_assert_no_error (error);
+  for (int v = 0; v < 2; v++) {
+    double worst = 0.0, worst_start = 0.0;
+    for (int i = 0; i < 3; i++) {
+      TpPose truth;
+      TpRenderParams rp;
+      TpProfileTag tag;
+      TpProfileStats st;
+      guint8 modules[TP_REFINE_MAX_MODULES];
+      const TpDetection *d;
+      double want[4][2];
+      tp_pose_from_xyz_euler_deg (0.5 + 0.01 * i, -0.3 + 0.007 * i, 100, 0, 0, 0, &truth);
+      tp_render_params_init (&rp);
+      rp.exposure = 2.0;
+      rp.noise_sigma = noise[v];
+      rp.seed = 10 + i;
+      assert_true (tp_render (lut, &cam, &truth, &rp, img, 320, &error));
+      assert_true (tp_detector_detect (det, img, 320, 240, 320, dets, NULL, &error));
+      assert_int_equal (dets->len, 1);
+      d = &g_array_index (dets, TpDetection, 0);
+      memcpy (tag.corners, d->corners, sizeof tag.corners);
+      assert_true (tp_refine_modules_for ("tag36h11", d->id, modules, &tag.width_at_border));
+      tag.modules = modules;
+      if (!tp_profile_fit (img, 320, 240, 320, &tag, 1, &st, &error))
+        fail_msg ("noise %g, pose %d: %s", noise[v], i, error->message);
+      /* the boundaries' phases leave most of the pixel unseen */
+      assert_true (st.phase_gap_px >= 0.5);
+      tp_camera_project (&cam, &truth, &tp_lut_find (lut, d->id)->corners[0][0], 4, &want[0][0]);
+      for (int c = 0; c < 4; c++) {
+        worst = MAX (worst, hypot (tag.corners[c][0] - want[c][0], tag.corners[c][1] - want[c][1]));
+        worst_start = MAX (worst_start, hypot (d->corners[c][0] - want[c][0],
+                d->corners[c][1] - want[c][1]));
+      }
+    }
+    print_message ("one tag, noise %g DN: worst corner %.4f px (the edge fit %.4f)\n", noise[v],
+        worst, worst_start);
+    if (worst > limit_px[v])
+      fail_msg ("noise %g DN: corner %.4f px (limit %g)", noise[v], worst, limit_px[v]);
+  }
+  tp_detector_free (det);
+  g_array_unref (dets);
+  g_free (img);
+  tp_lut_free (lut);
+}
+
 int
 main (void)
 {
@@ -241,6 +310,7 @@ main (void)
     cmocka_unit_test (test_optics_4),
     cmocka_unit_test (test_unclipped),
     cmocka_unit_test (test_through_detector),
+    cmocka_unit_test (test_one_tag),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

@@ -14,7 +14,11 @@
  * weight starts stiff (SMOOTH_START) and is halved each step down to SMOOTH: a free profile at
  * once would absorb the start's errors into its shape (each boundary's samples define it on
  * their own phase grid) and the geometry would stay where it started. SMOOTH was set on three
- * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c). */
+ * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c). The start's
+ * profile is the best one at the start's geometry, and no step moves a corner by more than
+ * MAX_STEP_PX: where the boundaries sit at few sub-pixel phases, a profile binned from the
+ * pixels is a staircase whose curvature penalty drove the first step, and that step threw a
+ * noise-free tag's corners 1e11 px away (tests/test-profile.c, test_one_tag). */
 #include "tp-profile.h"
 
 #include <math.h>
@@ -37,6 +41,7 @@
 #define MAX_ITERATIONS 100
 #define MAX_ATTEMPTS 8                           /* damping raised tenfold each */
 #define CONVERGED_PX 1e-4
+#define MAX_STEP_PX 0.25                         /* the longest corner step taken */
 #define STEP_PX 1e-3                             /* for the corners' finite differences */
 #define MIN_SAMPLES 16
 
@@ -136,6 +141,32 @@ tag_samples (const guint8 *data, int width, int height, int stride, const TpProf
       }
     }
   return TRUE;
+}
+
+/* The widest circular span of sub-pixel phase, px, that none of @samples' boundaries (at the
+ * homographies @Hs) sits at, PHASE_BINS bins per pixel, the worse of the two axes. */
+#define PHASE_BINS 20
+static double
+phase_gap (const GArray *samples, const double *Hs)
+{
+  guint count[2][PHASE_BINS] = { { 0 } };
+  double worst = 0.0;
+
+  for (guint s = 0; s < samples->len; s++) {
+    const Sample *sm = &g_array_index (samples, Sample, s);
+    const double x = sm->pol * crossing (Hs + 9 * (9 * sm->tag + 8), sm);
+    const int b = (int) floor ((x - floor (x)) * PHASE_BINS) % PHASE_BINS;
+    count[sm->axis][b]++;
+  }
+  for (int a = 0; a < 2; a++) {
+    int run = 0, longest = 0;
+    for (int b = 0; b < 2 * PHASE_BINS; b++) {
+      run = count[a][b % PHASE_BINS] == 0 ? run + 1 : 0;
+      longest = MAX (longest, MIN (run, PHASE_BINS));
+    }
+    worst = MAX (worst, (double) longest / PHASE_BINS);
+  }
+  return worst;
 }
 
 /* The knot left of distance @u and the weight of the one right of it. */
@@ -245,6 +276,59 @@ residual_sum (const GArray *samples, const double *Hs, const double *E)
   return sum;
 }
 
+/* The curvature penalty's normal equations, @smooth·DᵀD, added to the band @npp of one axis and,
+ * unless @Ea is NULL, its gradient at @Ea, −@smooth·DᵀD·Ea, to @gp. */
+static void
+add_penalty (double *npp, double *gp, const double *Ea, double smooth)
+{
+  static const double c[3] = { 1.0, -2.0, 1.0 };
+
+  for (int q = 1; q < NB - 1; q++) {
+    const double dd = Ea != NULL ? Ea[q - 1] - 2.0 * Ea[q] + Ea[q + 1] : 0.0;
+    for (int u = 0; u < 3; u++) {
+      if (Ea != NULL)
+        gp[q - 1 + u] -= smooth * c[u] * dd;
+      for (int v = 0; v < 3; v++)
+        npp[(q - 1 + u) * (2 * BAND + 1) + (v - u) + BAND] += smooth * c[u] * c[v];
+    }
+  }
+}
+
+/* The profile @E (2·NB) that minimises the pixels' Σ r² plus the curvature penalty at @smooth
+ * with the boundaries where the unmoved homographies of @Hs put them; @band is scratch
+ * (2·NB·(2·BAND + 1)). FALSE when the system is singular. */
+static gboolean
+profile_alone (const GArray *samples, const double *Hs, double smooth, double *band, double *E)
+{
+  memset (band, 0, sizeof (double) * 2 * NB * (2 * BAND + 1));
+  memset (E, 0, sizeof (double) * 2 * NB);
+  for (guint s = 0; s < samples->len; s++) {
+    const Sample *sm = &g_array_index (samples, Sample, s);
+    const double x = crossing (Hs + 9 * (9 * sm->tag + 8), sm);
+    double *npp = band + sm->axis * NB * (2 * BAND + 1), *rhs = E + sm->axis * NB;
+    for (int d = 0; d < N_PIX; d++) {
+      double f;
+      const int kk = knot (sm->pol * (sm->i0 + d - x), &f);
+      rhs[kk] += (1.0 - f) * sm->v[d];
+      rhs[kk + 1] += f * sm->v[d];
+      npp[kk * (2 * BAND + 1) + BAND] += (1.0 - f) * (1.0 - f);
+      npp[(kk + 1) * (2 * BAND + 1) + BAND] += f * f;
+      npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;
+      npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;
+    }
+  }
+  for (int a = 0; a < 2; a++) {
+    double *npp = band + a * NB * (2 * BAND + 1);
+    add_penalty (npp, NULL, NULL, smooth);
+    for (int q = 0; q < NB; q++)
+      npp[q * (2 * BAND + 1) + BAND] += 1e-9;
+    if (!band_cholesky (npp, NB))
+      return FALSE;
+    band_solve (npp, NB, E + a * NB);
+  }
+  return TRUE;
+}
+
 gboolean
 tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfileTag *tags,
     int n, TpProfileStats *stats, GError **error)
@@ -252,9 +336,9 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
   GArray *samples = g_array_new (FALSE, FALSE, sizeof (Sample));
   const int nt = 8 * n;
   double *theta = NULL, *E = NULL, *Ntt = NULL, *Ntp = NULL, *Npp = NULL, *gt = NULL;
-  double *Hs = NULL, *Y = NULL, *y = NULL, *cnt = NULL, rms = NAN, last = INFINITY;
+  double *Hs = NULL, *Y = NULL, *y = NULL, rms = NAN, last = INFINITY;
   double *Ntt0 = NULL, *Npp0 = NULL, *gt0 = NULL, *gp0 = NULL, *theta1 = NULL, *E1 = NULL;
-  double *Hs1 = NULL;
+  double *Hs1 = NULL, gap = NAN;
   gboolean ok = FALSE;
   int it = 0;
 
@@ -280,7 +364,6 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
   for (int k = 0; k < n; k++)
     memcpy (theta + 8 * k, tags[k].corners, 8 * sizeof (double));
   E = g_new0 (double, 2 * NB);
-  cnt = g_new0 (double, 2 * NB);
   Hs = g_new (double, 9 * 9 * n);
   Ntt = g_new (double, (gsize) nt * nt);
   Ntp = g_new (double, (gsize) 2 * nt * NB);
@@ -289,34 +372,14 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
   Y = g_new (double, (gsize) 2 * nt * NB);
   y = g_new (double, 2 * NB);
 
-  /* The start: the profile binned at the start's boundaries. */
+  /* The start: the profile that fits the pixels best at the start's boundaries, as stiff as
+   * the continuation starts. (A profile binned from the pixels is a staircase where the
+   * boundaries sit at few phases, and its curvature penalty would drive the first steps.) */
   if (!homographies (theta, n, Hs))
     goto degenerate;
-  for (guint s = 0; s < samples->len; s++) {
-    const Sample *sm = &g_array_index (samples, Sample, s);
-    const double x = crossing (Hs + 9 * (9 * sm->tag + 8), sm);
-    for (int d = 0; d < N_PIX; d++) {
-      double f;
-      const int kk = knot (sm->pol * (sm->i0 + d - x), &f) + sm->axis * NB;
-      E[kk] += (1.0 - f) * sm->v[d];
-      cnt[kk] += 1.0 - f;
-      E[kk + 1] += f * sm->v[d];
-      cnt[kk + 1] += f;
-    }
-  }
-  for (int a = 0; a < 2; a++) {
-    double fill = NAN;
-    for (int q = 0; q < NB; q++)
-      if (cnt[a * NB + q] > 0.0) {
-        fill = E[a * NB + q] / cnt[a * NB + q];
-        break;
-      }
-    for (int q = 0; q < NB; q++) {
-      if (cnt[a * NB + q] > 0.0)
-        fill = E[a * NB + q] / cnt[a * NB + q];
-      E[a * NB + q] = isfinite (fill) ? fill : 0.0;
-    }
-  }
+  gap = phase_gap (samples, Hs);
+  if (!profile_alone (samples, Hs, SMOOTH_START, Npp, E))
+    goto degenerate;
 
   /* Levenberg–Marquardt: a step is taken only when it lowers the cost (pixels' Σ r² plus the
    * penalty); otherwise the damping grows tenfold and the step is tried again. */
@@ -381,19 +444,8 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
       rms = sqrt (sum_sq / MAX (n_pix, 1u));
       cost = sum_sq + penalty (E, smooth);
       /* The curvature penalty's share. */
-      for (int a = 0; a < 2; a++) {
-        double *npp = Npp0 + a * NB * (2 * BAND + 1);
-        const double *Ea = E + a * NB;
-        for (int q = 1; q < NB - 1; q++) {
-          static const double c[3] = { 1.0, -2.0, 1.0 };
-          const double dd = Ea[q - 1] - 2.0 * Ea[q] + Ea[q + 1];
-          for (int u = 0; u < 3; u++) {
-            gp0[a * NB + q - 1 + u] -= smooth * c[u] * dd;
-            for (int v = 0; v < 3; v++)
-              npp[(q - 1 + u) * (2 * BAND + 1) + (v - u) + BAND] += smooth * c[u] * c[v];
-          }
-        }
-      }
+      for (int a = 0; a < 2; a++)
+        add_penalty (Npp0 + a * NB * (2 * BAND + 1), gp0 + a * NB, E + a * NB, smooth);
       for (int attempt = 0; attempt < MAX_ATTEMPTS && !accepted; attempt++, lambda *= 10.0) {
         double trial;
         memcpy (Ntt, Ntt0, sizeof (double) * (gsize) nt * nt);
@@ -447,7 +499,9 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
               step -= Y[(gsize) a * nt * NB + (gsize) i * NB + q] * gt[i];
             E1[a * NB + q] = E[a * NB + q] + step;
           }
-        if (!isfinite (move) || !homographies (theta1, n, Hs1))
+        /* A trust region: the start is within a fraction of a pixel, so a longer step is the
+         * linearisation failing (a profile still free to absorb it), not progress. */
+        if (!isfinite (move) || move > MAX_STEP_PX || !homographies (theta1, n, Hs1))
           continue;
         trial = residual_sum (samples, Hs1, E1) + penalty (E1, smooth);
         if (trial < cost) {
@@ -487,6 +541,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
     stats->n_samples = (int) samples->len;
     stats->rms_dn = rms;
     stats->last_move_px = last;
+    stats->phase_gap_px = gap;
   }
   ok = TRUE;
   goto out;
@@ -498,7 +553,6 @@ out:
   g_array_unref (samples);
   g_free (theta);
   g_free (E);
-  g_free (cnt);
   g_free (Hs);
   g_free (Ntt);
   g_free (Ntp);

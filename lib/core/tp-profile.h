@@ -35,6 +35,8 @@ typedef struct {
   int n_samples;            /* pixel rows or columns read across boundaries */
   double rms_dn;            /* the pixels' RMS residual at the end, DN */
   double last_move_px;      /* the largest corner move of the last step, px */
+  double phase_gap_px;      /* the widest span of sub-pixel phase no boundary sits at, px (the
+                               worse axis, at the start) */
 } TpProfileStats;
 
 /* Fits the profile and the corners of the @n tags to the 8-bit frame @data (@stride bytes per
