@@ -716,7 +716,8 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   /* Over-exposed frames: one warning per run of them. The bloom correction keeps the poses
    * right, but clipped edges carry less information, and an edge along the pixel rows or
    * columns keeps the error of where it falls between them (docs/REFINEMENT.md) unless the
-   * frame's profile fit took the corners. */
+   * frame's profile fit took the corners (it runs by default; not on 16-bit frames, with lens
+   * distortion, or where it fails). */
   if (saturated > 0 && !self->overexposed) {
     TpDetectorStats stats;
     guint aligned = 0;
@@ -732,9 +733,10 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
               "of those tags have edges along the pixel rows or columns: their poses can be "
               "off by a few micrometres. Lower the exposure, or turn the array or the camera "
               "about the optical axis until every tag edge crosses %.0f px or more of rows or "
-              "columns (1 degree on 350 px tags; twice that when strongly over-exposed), or set "
-              "fit-profile=true.",
-              saturated, self->detections->len, aligned, TP_REFINE_MIN_AXIS_SWEEP_PX),
+              "columns (1 degree on 350 px tags; twice that when strongly over-exposed)%s.",
+              saturated, self->detections->len, aligned, TP_REFINE_MIN_AXIS_SWEEP_PX,
+              tp_detector_get_params (self->detector)->fit_profile ? ""
+              : ", or set fit-profile=true"),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u; an edge "
               "of an over-exposed tag crosses fewer than %.0f px of rows or columns",
               100.0 * TP_DETECT_OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,
@@ -868,8 +870,9 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
       g_param_spec_boolean ("fit-profile", "Fit the edge profile",
           "On frames that clip with tag edges near the pixel rows or columns (under 16 px of "
           "them), fit the frame's clipped edge profile with all its tags' corners and take "
-          "those (the edge fit alone leaves micrometres there; ~0.1 s a frame for 4 tags). "
-          "8-bit frames without lens distortion, 2 or more tags", defaults.fit_profile, flags));
+          "those unless the fit fails or moves a corner by more than 0.5 px (the edge fit alone "
+          "leaves micrometres there; ~0.1 s a frame for 4 tags, only on such frames). 8-bit "
+          "frames without lens distortion", defaults.fit_profile, flags));
   g_object_class_install_property (gobject_class, PROP_REDETECT_INTERVAL,
       g_param_spec_uint ("redetect-interval", "Redetect interval",
           "With tracking: search the whole frame at least every this many frames, so that a "

@@ -701,11 +701,11 @@ release_harness (GstHarness *h, GstBus *bus)
 }
 
 /* Pushes one 20 mm tag at @rz_deg about the axis (4° and −3° of tilt unless @square) through
- * apriltagdetect at each of the @n @exposure values: the meta's bloom and saturation, and
- * @want_warnings over-exposure warnings that hold @must and not @must_not. */
+ * apriltagdetect (fit-profile=@fit_profile) at each of the @n @exposure values: the meta's bloom
+ * and saturation, and @want_warnings over-exposure warnings that hold @must and not @must_not. */
 static void
-run_exposures (const double *exposure, int n, gboolean square, double rz_deg, const char *must,
-    const char *must_not, int want_warnings)
+run_exposures (const double *exposure, int n, gboolean square, double rz_deg,
+    gboolean fit_profile, const char *must, const char *must_not, int want_warnings)
 {
   GError *error = NULL;
   TpCamera cam;
@@ -718,6 +718,7 @@ run_exposures (const double *exposure, int n, gboolean square, double rz_deg, co
   char *caps = g_strdup_printf ("video/x-raw,format=GRAY8,width=%d,height=%d,framerate=30/1",
       LENS_WIDTH, LENS_HEIGHT);
 
+  g_object_set (h->element, "fit-profile", fit_profile, NULL);
   gst_element_set_bus (h->element, bus);
   gst_harness_set_src_caps_str (h, caps);
   tp_camera_init_pinhole (&cam, LENS_WIDTH, LENS_HEIGHT, 600, 600, 159.5, 119.5);
@@ -763,24 +764,29 @@ test_overexposed_frames (void **state)
 {
   const double exposure[] = { 2.0, 2.0, 1.0, 2.0 };
 
-  run_exposures (exposure, G_N_ELEMENTS (exposure), FALSE, 9.0, NULL, "pixel rows or columns", 2);
+  run_exposures (exposure, G_N_ELEMENTS (exposure), FALSE, 9.0, TRUE, NULL, "pixel rows or columns",
+      2);
 }
 
 /* An over-exposed tag square to the sensor: its edges lie along the pixel rows and columns, where
- * the bloom's pixel-phase error stays (docs/REFINEMENT.md); the warning says so and what to do.
- * The same tag correctly exposed gets no warning. */
+ * the bloom's pixel-phase error stays (docs/REFINEMENT.md). With fit-profile=false the warning
+ * says so and what to do; by default the frame's profile fit takes the corners and the warning
+ * is the plain one. The same tag correctly exposed gets no warning. */
 static void
 test_overexposed_axis_aligned (void **state)
 {
   const double exposure[] = { 1.0, 2.0, 2.0 };
 
-  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, "1 of those tags have edges "
+  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, FALSE, "1 of those tags have edges "
       "along the pixel rows or columns: their poses can be off by a few micrometres. Lower the "
       "exposure, or turn the array or the camera about the optical axis until every tag edge "
-      "crosses 6 px or more of rows or columns", NULL, 1);
+      "crosses 6 px or more of rows or columns (1 degree on 350 px tags; twice that when "
+      "strongly over-exposed), or set fit-profile=true.", NULL, 1);
+  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, TRUE, "poses are corrected",
+      "pixel rows or columns", 1);
 }
 
-/* fit-profile=true on the paper's geometry square to the sensor at exposure ×2 (a 1600² crop,
+/* fit-profile (the default) on the paper's geometry square to the sensor at exposure ×2 (a 1600² crop,
  * 2 × 2 tags): the frame's profile fit gives the corners, so the warning is the plain
  * over-exposure one, and the corners are those of the truth to 0.05 px (the edge fit alone is
  * 0.1–0.2 px off there; tests/test-profile.c measures the poses). */
@@ -802,9 +808,11 @@ test_fit_profile (void **state)
   const TagposeDetectionMeta *meta;
   GstBuffer *out;
   double worst = 0.0;
+  gboolean fit_profile = FALSE;
 
   g_assert_no_error (error);
-  g_object_set (h->element, "fit-profile", TRUE, NULL);
+  g_object_get (h->element, "fit-profile", &fit_profile, NULL);
+  assert_true (fit_profile);
   gst_element_set_bus (h->element, bus);
   gst_harness_set_src_caps_str (h, caps);
   tp_camera_init_pinhole (&cam, size, size, TP_H811_FX_PX, TP_H811_FX_PX, 0.5 * (size - 1),

@@ -4,7 +4,8 @@
  * the home distance, a 1600 × 1600 px crop of its sensor that sees the 2 × 2 tags around the
  * array's (1.85, 1.85) mm), through tp_detector (corner fit with the bloom correction) and the
  * joint SQPnP solve. Every condition is rendered at the same random poses (x, y ±0.3 mm, z ±1 mm,
- * rx, ry ±3°, rz ±10°; two conditions at poses square to the sensor turned 1°) with 2 DN of
+ * rx, ry ±3°, rz ±10°; four conditions at poses square to the sensor, two of them turned 1°,
+ * where the detector fits the frame's clipped edge profile) with 2 DN of
  * noise; each asserts a limit near what was measured (≤ 3×), and that without the bloom
  * correction the error is many times larger where the response is not linear. */
 #include <stdarg.h>
@@ -29,9 +30,11 @@ typedef struct {
   double exposure, gamma, vignetting, blur_px, glare;
   double max_xy_um, max_z_um;
   double min_uncorrected_z_um;   /* without the bloom correction at least this (0: no claim) */
-  double turned_deg;    /* 0: the random poses; else poses square to the sensor (rx = ry = 0),
-                           turned this much about the optical axis (docs/REFINEMENT.md, "Edges
-                           along the pixel axes": clipped edges on the pixel axes keep an error) */
+  gboolean square;      /* FALSE: the random poses; TRUE: poses square to the sensor (rx = ry
+                           = 0) turned ±turned_deg about the optical axis (docs/REFINEMENT.md,
+                           "Edges along the pixel axes": there the detector fits the frame's
+                           clipped edge profile) */
+  double turned_deg;
 } Condition;
 
 typedef struct {
@@ -101,7 +104,7 @@ measure (const Fixture *fx, const Condition *c, double xy_um[2], double z_um[2])
   tp_joint_params_init (&jp);
   for (int i = 0; i < N_POSES; i++) {
     TpPose truth = fx->poses[i];
-    if (c->turned_deg != 0.0)
+    if (c->square)
       tp_pose_from_xyz_euler_deg (fx->square[i][0], fx->square[i][1], fx->square[i][2], 0, 0,
           i % 2 == 0 ? c->turned_deg : -c->turned_deg, &truth);
     tp_render_params_init (&rp);
@@ -175,8 +178,12 @@ check (void **state, const Condition *c)
  *   defocus 1.5 x8   0.036  0.461   (325.5)
  *   defocus 0.6 px   0.022  0.144   (0.31)
  *   defocus 4 px     0.039  0.227   (0.54)
- *   x2, turned 1°    0.021  0.274   (62.8)
- *   x4, turned 1°    0.026  0.243   (119.2) */
+ *   x2, square       0.012  0.534   (60.4)   the edge fit alone 0.345 / 7.8
+ *   x4, square       0.012  0.233   (119.6)  the edge fit alone 0.288 / 7.4
+ *   x2, turned 1°    0.0048 0.044   (62.8)   the edge fit alone 0.021 / 0.274
+ *   x4, turned 1°    0.0039 0.112   (119.2)  the edge fit alone 0.026 / 0.243
+ * (square and turned: the detector's profile fit, 2026-12-25, fourth session; the edge fit
+ * alone is TpDetectorParams.fit_profile off) */
 CONDITION_TEST (test_ideal, "ideal", 1, 1, 0, 0.8, 0, 0.05, 0.4, 0)
 CONDITION_TEST (test_exposure_half, "exposure x0.5", 0.5, 1, 0, 0.8, 0, 0.1, 0.8, 0)
 CONDITION_TEST (test_exposure_2, "exposure x2", 2, 1, 0, 0.8, 0, 0.037, 0.2, 20)
@@ -191,10 +198,14 @@ CONDITION_TEST (test_exposure_8, "exposure x8", 8, 1, 0, 0.8, 0, 0.1, 0.8, 60)
 CONDITION_TEST (test_defocus_x8, "defocus 1.5 x8", 8, 1, 0, 1.5, 0, 0.1, 1.3, 60)
 CONDITION_TEST (test_defocus_06, "defocus 0.6 px", 1, 1, 0, 0.6, 0, 0.06, 0.4, 0)
 CONDITION_TEST (test_defocus_4, "defocus 4 px", 1, 1, 0, 4, 0, 0.1, 0.6, 0)
-/* Square to the sensor but turned 1° about the optical axis: what apriltagdetect's warning
- * advises when clipped edges lie along the pixel axes. */
-CONDITION_TEST (test_square_turned_x2, "x2, turned 1°", 2, 1, 0, 0.8, 0, 0.06, 0.8, 20, 1.0)
-CONDITION_TEST (test_square_turned_x4, "x4, turned 1°", 4, 1, 0, 0.8, 0, 0.07, 0.7, 40, 1.0)
+/* Square to the sensor, and turned 1° about the optical axis: clipped edges along the pixel
+ * axes, where the detector fits the frame's clipped edge profile. */
+CONDITION_TEST (test_square_x2, "x2, square", 2, 1, 0, 0.8, 0, 0.03, 1.1, 20, TRUE, 0.0)
+CONDITION_TEST (test_square_x4, "x4, square", 4, 1, 0, 0.8, 0, 0.035, 0.6, 40, TRUE, 0.0)
+CONDITION_TEST (test_square_turned_x2, "x2, turned 1°", 2, 1, 0, 0.8, 0, 0.014, 0.13, 20, TRUE,
+    1.0)
+CONDITION_TEST (test_square_turned_x4, "x4, turned 1°", 4, 1, 0, 0.8, 0, 0.012, 0.33, 40, TRUE,
+    1.0)
 
 int
 main (void)
@@ -214,6 +225,8 @@ main (void)
     cmocka_unit_test (test_defocus_x8),
     cmocka_unit_test (test_defocus_06),
     cmocka_unit_test (test_defocus_4),
+    cmocka_unit_test (test_square_x2),
+    cmocka_unit_test (test_square_x4),
     cmocka_unit_test (test_square_turned_x2),
     cmocka_unit_test (test_square_turned_x4),
   };

@@ -169,7 +169,7 @@ PROFILE_TEST (test_optics_2, "x2, optics blur", 2.0, 2, 0.027, 0.03, 0.4, TRUE)
 PROFILE_TEST (test_optics_4, "x4, optics blur", 4.0, 2, 0.1, 0.2, 0.5, TRUE)
 PROFILE_TEST (test_unclipped, "x1", 1.0, 1, 0.08, 0.09, 0.6, FALSE)
 
-/* Through the detector (TpDetectorParams.fit_profile, asked for): the fit runs on clipped
+/* Through the detector (TpDetectorParams.fit_profile, the default): the fit runs on clipped
  * frames whose tag edges cross fewer than 16 px of rows or columns (0° and 1°; 3°: 23.6 px)
  * and gives its corners to the joint solve; it does not run where nothing clips. */
 static void
@@ -192,8 +192,7 @@ test_through_detector (void **state)
 
     tp_detector_params_init (&dp);
     dp.tracking = FALSE;
-    assert_false (dp.fit_profile);   /* not yet the default */
-    dp.fit_profile = TRUE;
+    assert_true (dp.fit_profile);   /* the default */
     det = tp_detector_new (&dp, &error);
     g_assert_no_error (error);
     for (int i = 0; i < 3; i++) {
@@ -300,6 +299,60 @@ test_one_tag (void **state)
   tp_lut_free (lut);
 }
 
+/* A drawn tag: pixels black or white by which module their centre falls in, 15.37 px modules,
+ * as tagpose-arraydoc's and OpenCV's drawings are. Its edges are steps: the profile has no
+ * width to fit, the cost is flat along the geometry, and the fit wanders (here 0.62 px; on
+ * tagpose-arraydoc's H-811 drawing it moved corners 0.41 px with a 27 DN residual before the
+ * fit checked its residual against 5 % of the edges' contrast: tests/test-arraydoc.c). The
+ * detector must keep the edge fit's corners, exactly those it gives with fit_profile off. */
+static void
+test_drawn_tag (void **state)
+{
+  const int size = 200;
+  const double module_px = 15.37, origin = 38.6;   /* the black border's outer edge, px */
+  GError *error = NULL;
+  guint8 modules[TP_REFINE_MAX_MODULES], *img = g_malloc (size * size);
+  GArray *dets[2] = { g_array_new (FALSE, FALSE, sizeof (TpDetection)),
+    g_array_new (FALSE, FALSE, sizeof (TpDetection)) };
+  int w;
+
+  assert_true (tp_refine_modules_for ("tag36h11", 42, modules, &w));
+  for (int y = 0; y < size; y++)
+    for (int x = 0; x < size; x++) {
+      const int mx = (int) floor ((x + 0.5 - origin) / module_px);
+      const int my = (int) floor ((y + 0.5 - origin) / module_px);
+      const gboolean inside = mx >= 0 && my >= 0 && mx < w && my < w;
+      img[y * size + x] = !inside || modules[my * w + mx] ? 255 : 0;
+    }
+  for (int v = 0; v < 2; v++) {
+    TpDetectorParams dp;
+    TpDetector *det;
+    TpDetectorStats st;
+    tp_detector_params_init (&dp);
+    dp.tracking = FALSE;
+    dp.fit_profile = v == 1;
+    det = tp_detector_new (&dp, &error);
+    g_assert_no_error (error);
+    assert_true (tp_detector_detect (det, img, size, size, size, dets[v], NULL, &error));
+    assert_int_equal (dets[v]->len, 1);
+    tp_detector_get_stats (det, &st);
+    assert_false (st.profile_fitted);
+    tp_detector_free (det);
+  }
+  {
+    const TpDetection *off = &g_array_index (dets[0], TpDetection, 0);
+    const TpDetection *on = &g_array_index (dets[1], TpDetection, 0);
+    /* over-exposed by the warning's measure (its white is at 255), square to the sensor: the
+     * detector tried the fit */
+    assert_true (on->saturated_fraction > TP_DETECT_OVEREXPOSED_FRACTION);
+    assert_true (tp_quad_axis_sweep_px (on->corners) < 1.0);
+    assert_memory_equal (on->corners, off->corners, sizeof on->corners);
+  }
+  g_array_unref (dets[0]);
+  g_array_unref (dets[1]);
+  g_free (img);
+}
+
 int
 main (void)
 {
@@ -311,6 +364,7 @@ main (void)
     cmocka_unit_test (test_unclipped),
     cmocka_unit_test (test_through_detector),
     cmocka_unit_test (test_one_tag),
+    cmocka_unit_test (test_drawn_tag),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

@@ -91,7 +91,7 @@ tp_detector_params_init (TpDetectorParams *p)
   p->border_px = 4.0;
   p->refine_corners = TRUE;
   p->correct_bloom = TRUE;
-  p->fit_profile = FALSE;
+  p->fit_profile = TRUE;
   p->camera = NULL;
   p->tracking = TRUE;
   p->redetect_interval = TP_DETECT_DEFAULT_REDETECT_INTERVAL;
@@ -586,9 +586,8 @@ pool_bloom (const TpDetector *det, GArray *dets)
  * with an edge near a pixel axis (under PROFILE_MAX_SWEEP_PX of rows or columns), where the
  * window sum keeps the clipped edges' pixel-phase error, and takes those corners unless the fit
  * fails or moves a corner by more than PROFILE_MAX_MOVE_PX (then the frame keeps the edge
- * fit's). 8-bit frames without lens distortion, PROFILE_MIN_TAGS or more tags, for now. */
+ * fit's). 8-bit frames without lens distortion, for now. */
 #define PROFILE_MAX_MOVE_PX 0.5       /* the edge fit's corners are off by at most ~0.2 px there */
-#define PROFILE_MIN_TAGS 2            /* one tag's boundaries may all sit at one phase */
 #define PROFILE_MAX_SWEEP_PX 16.0      /* an edge that crosses fewer rows or columns (2° on the
                                           paper's 450 px tags) keeps the window sum's phase
                                           error (tests/test-imaging.c: 1° leaves 0.27 µm, 0° 5 µm) */
@@ -604,7 +603,7 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
   guint *index, m = 0;
   gboolean aligned = FALSE;
 
-  if (f->bits != 0 || distortion_of (det) != NULL || n < PROFILE_MIN_TAGS)
+  if (f->bits != 0 || distortion_of (det) != NULL || n == 0)
     return;
   for (guint i = 0; i < n; i++) {
     const TpDetection *d = &g_array_index (dets, TpDetection, i);
@@ -627,7 +626,7 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
     tags[m].width_at_border = w;
     index[m++] = i;
   }
-  if (m >= PROFILE_MIN_TAGS
+  if (m > 0
       && tp_profile_fit (f->data, f->width, f->height, f->stride, tags, (int) m, NULL, NULL)) {
     double worst = 0.0;
     for (guint k = 0; k < m; k++) {

@@ -44,6 +44,7 @@
 #define MAX_STEP_PX 0.25                         /* the longest corner step taken */
 #define STEP_PX 1e-3                             /* for the corners' finite differences */
 #define MIN_SAMPLES 16
+#define MAX_RMS_SHARE 0.05                       /* of the pixels' span: the model holds */
 
 /* One pixel row or column across a boundary. */
 typedef struct {
@@ -533,6 +534,42 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
         "profile fit: still moving %.2g px after %d steps", last, it);
     goto out;
+  }
+  /* Whether the model holds: the pixels must sit on the profile (sharp drawn edges, or light
+   * that differs from tag to tag, do not), and the fit must end below where the start's
+   * corners with their best profile are (the continuation can lead elsewhere on a flat cost). */
+  {
+    double start_cost, span = INFINITY;
+    for (int k = 0; k < n; k++)
+      memcpy (theta1 + 8 * k, tags[k].corners, 8 * sizeof (double));
+    if (!homographies (theta1, n, Hs1) || !profile_alone (samples, Hs1, SMOOTH, Npp, E1))
+      goto degenerate;
+    start_cost = residual_sum (samples, Hs1, E1) + penalty (E1, SMOOTH);
+    rms = residual_sum (samples, Hs, E);
+    if (rms + penalty (E, SMOOTH) >= start_cost) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "profile fit: ended no better than its start");
+      goto out;
+    }
+    rms = sqrt (rms / ((double) samples->len * N_PIX));
+    {
+      double lo[2] = { INFINITY, INFINITY }, hi[2] = { -INFINITY, -INFINITY };
+      for (guint s = 0; s < samples->len; s++) {
+        const Sample *sm = &g_array_index (samples, Sample, s);
+        for (int d = 0; d < N_PIX; d++) {
+          lo[sm->axis] = MIN (lo[sm->axis], sm->v[d]);
+          hi[sm->axis] = MAX (hi[sm->axis], sm->v[d]);
+        }
+      }
+      span = MIN (hi[0] - lo[0], hi[1] - lo[1]);
+    }
+    if (!(rms <= MAX_RMS_SHARE * span)) {
+      g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
+          "profile fit: the pixels are %.1f DN off the profile, over %.0f %% of the edges' "
+          "%.0f DN: one smooth profile does not describe these edges", rms,
+          100.0 * MAX_RMS_SHARE, span);
+      goto out;
+    }
   }
   for (int k = 0; k < n; k++)
     memcpy (tags[k].corners, theta + 8 * k, 8 * sizeof (double));

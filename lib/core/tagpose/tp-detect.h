@@ -84,11 +84,9 @@ typedef struct {
                                 columns (it crosses fewer than 16 px of them: 2° on 450 px
                                 tags), fit the frame's clipped edge profile with all its tags'
                                 corners and take those corners (docs/REFINEMENT.md, "Edges along
-                                the pixel axes": the edge fit alone leaves µm there); needs 2 or
-                                more tags, ~0.1 s a frame for 4; default FALSE (a frame whose
-                                boundaries all sit at one sub-pixel phase, e.g. modules of a
-                                whole number of px, does not pin the profile; nothing checks
-                                that yet) */
+                                the pixel axes": the edge fit alone leaves µm there), unless
+                                the fit fails or moves a corner by more than 0.5 px; ~0.1 s a
+                                frame for 4 tags, only on such frames; default TRUE */
 } TpDetectorParams;
 
 /* Frames from one full search to the next while every tag is tracked: a tag entering the view
