@@ -41,7 +41,8 @@ typedef struct {
 
 /* Fits the profile and the corners of the @n tags to the 8-bit frame @data (@stride bytes per
  * row). FALSE with an error (corners untouched) when a tag is degenerate, the boundaries give
- * too few pixels, or the fit does not converge. */
+ * too few pixels, the fit does not converge, ends no lower than its start's cost, or leaves an
+ * RMS residual over 5 % of the pixels' range (the model does not hold: drawn tags). */
 gboolean tp_profile_fit (const guint8 *data, int width, int height, int stride,
     TpProfileTag *tags, int n, TpProfileStats *stats, GError **error);
 
