@@ -871,7 +871,7 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           "On frames that clip with tag edges near the pixel rows or columns (under 16 px of "
           "them), fit the frame's clipped edge profile with all its tags' corners and take "
           "those unless the fit fails or moves a corner by more than 0.5 px (the edge fit alone "
-          "leaves micrometres there; ~0.1 s a frame for 4 tags, only on such frames). 8-bit "
+          "leaves micrometres there; ~40 ms a frame for 4 tags, only on such frames). 8-bit "
           "frames without lens distortion", defaults.fit_profile, flags));
   g_object_class_install_property (gobject_class, PROP_REDETECT_INTERVAL,
       g_param_spec_uint ("redetect-interval", "Redetect interval",

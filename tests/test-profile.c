@@ -156,7 +156,7 @@ check (const char *name, double exposure, int blur_cells, double max_corner_px,
 /* Limits ≤ 3× the measured worst over the 6 poses (corner px, x/y µm, z µm; the detector's in
  * brackets), 2026-12-25:
  *   x2               0.013  0.017  0.22   (0.21  0.46  9.5)
- *   x4               0.036  0.051  0.44   (0.15  0.32  8.1)
+ *   x4               0.037  0.051  0.44   (0.15  0.32  8.1)
  *   x2, optics blur  0.009  0.010  0.14   (0.10  0.23  5.5)
  *   x4, optics blur  0.039  0.079  0.19   (0.16  0.33  5.0)
  *   x1               0.027  0.031  0.23   (0.013 0.014 0.17)  no clipping: the fit is not for it */

@@ -11,10 +11,12 @@
  * five), each tag's block is 8×8, and they couple. The profile is eliminated by banded
  * Cholesky solves (the Schur complement over the tags), then the tags' 8T × 8T system is
  * solved densely. Levenberg–Marquardt takes a step only when it lowers the cost. The curvature
- * weight starts stiff (SMOOTH_START) and is halved each step down to SMOOTH: a free profile at
+ * weight starts stiff (SMOOTH_START) and is quartered each step down to SMOOTH: a free profile at
  * once would absorb the start's errors into its shape (each boundary's samples define it on
  * their own phase grid) and the geometry would stay where it started. SMOOTH was set on three
- * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c). The start's
+ * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c); quartering
+ * instead of halving took 13 steps down to 8 and changed no figure of the tests by more than
+ * 5 %. The start's
  * profile is the best one at the start's geometry, and no step moves a corner by more than
  * MAX_STEP_PX: where the boundaries sit at few sub-pixel phases, a profile binned from the
  * pixels is a staircase whose curvature penalty drove the first step, and that step threw a
@@ -36,7 +38,7 @@
 #define CELL_TO 0.7                              /* away from the modules' corners */
 #define SMOOTH 10                                /* curvature weight, per DN² of residual */
 #define SMOOTH_START 1e4                         /* continuation: from a stiff profile */
-#define SMOOTH_RATE 0.5                          /* per step, down to SMOOTH */
+#define SMOOTH_RATE 0.25                         /* per step, down to SMOOTH */
 #define DAMPING 0.1                              /* Levenberg's, relative to the diagonal */
 #define MAX_ITERATIONS 100
 #define MAX_ATTEMPTS 8                           /* damping raised tenfold each */
@@ -336,7 +338,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
 {
   GArray *samples = g_array_new (FALSE, FALSE, sizeof (Sample));
   const int nt = 8 * n;
-  double *theta = NULL, *E = NULL, *Ntt = NULL, *Ntp = NULL, *Npp = NULL, *gt = NULL;
+  double *theta = NULL, *E = NULL, *Ntt = NULL, *Ntp = NULL, *Npt = NULL, *Npp = NULL, *gt = NULL;
   double *Hs = NULL, *Y = NULL, *y = NULL, rms = NAN, last = INFINITY;
   double *Ntt0 = NULL, *Npp0 = NULL, *gt0 = NULL, *gp0 = NULL, *theta1 = NULL, *E1 = NULL;
   double *Hs1 = NULL, gap = NAN;
@@ -368,6 +370,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
   Hs = g_new (double, 9 * 9 * n);
   Ntt = g_new (double, (gsize) nt * nt);
   Ntp = g_new (double, (gsize) 2 * nt * NB);
+  Npt = g_new (double, (gsize) 2 * nt * NB);
   Npp = g_new (double, 2 * NB * (2 * BAND + 1));
   gt = g_new (double, nt);
   Y = g_new (double, (gsize) 2 * nt * NB);
@@ -401,7 +404,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
       gboolean accepted = FALSE;
 
       memset (Ntt0, 0, sizeof (double) * (gsize) nt * nt);
-      memset (Ntp, 0, sizeof (double) * (gsize) 2 * nt * NB);
+      memset (Npt, 0, sizeof (double) * (gsize) 2 * nt * NB);
       memset (Npp0, 0, sizeof (double) * band_size);
       memset (gt0, 0, sizeof (double) * nt);
       memset (gp0, 0, sizeof (double) * 2 * NB);
@@ -411,28 +414,29 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
         const double x = crossing (Hk + 72, sm);
         double dx[8];
         double *ntt = Ntt0 + (gsize) (8 * sm->tag) * nt + 8 * sm->tag;
-        double *ntp = Ntp + (gsize) sm->axis * nt * NB + (gsize) (8 * sm->tag) * NB;
+        /* knot-major while summing: a pixel's 8 terms share a cache line */
+        double *npt = Npt + (gsize) sm->axis * nt * NB + 8 * sm->tag;
         double *npp = Npp0 + sm->axis * NB * (2 * BAND + 1);
         const double *Ea = E + sm->axis * NB;
+        double slope_sq = 0.0, slope_r = 0.0;
         for (int p = 0; p < 8; p++)
           dx[p] = (crossing (Hk + 9 * p, sm) - x) / STEP_PX;
+        /* dm/dθ = E'·du/dθ = −pol·E'·dx/dθ, u = pol·(i − x): the corners' Jacobian of a pixel is
+         * the sample's dx/dθ times a number, so their normal equations are summed per sample. */
         for (int d = 0; d < N_PIX; d++) {
-          double f, J[8], r, slope;
+          double f, r, slope, g;
           const int kk = knot (sm->pol * (sm->i0 + d - x), &f);
           const double m = (1.0 - f) * Ea[kk] + f * Ea[kk + 1];
           slope = (Ea[kk + 1] - Ea[kk]) / TP_PROFILE_KNOT_PX;
           r = sm->v[d] - m;
           sum_sq += r * r;
           n_pix++;
-          /* dm/dθ = E'·du/dθ, u = pol·(i − x) */
-          for (int p = 0; p < 8; p++)
-            J[p] = -slope * sm->pol * dx[p];
+          g = -slope * sm->pol;
+          slope_sq += g * g;
+          slope_r += g * r;
           for (int p = 0; p < 8; p++) {
-            gt0[8 * sm->tag + p] += J[p] * r;
-            for (int q = 0; q < 8; q++)
-              ntt[p * nt + q] += J[p] * J[q];
-            ntp[p * NB + kk] += J[p] * (1.0 - f);
-            ntp[p * NB + kk + 1] += J[p] * f;
+            npt[(gsize) kk * nt + p] += g * dx[p] * (1.0 - f);
+            npt[(gsize) (kk + 1) * nt + p] += g * dx[p] * f;
           }
           gp0[sm->axis * NB + kk] += (1.0 - f) * r;
           gp0[sm->axis * NB + kk + 1] += f * r;
@@ -441,7 +445,16 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
           npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;   /* (kk + 1, kk) */
           npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;         /* (kk, kk + 1) */
         }
+        for (int p = 0; p < 8; p++) {
+          gt0[8 * sm->tag + p] += dx[p] * slope_r;
+          for (int q = 0; q < 8; q++)
+            ntt[p * nt + q] += slope_sq * dx[p] * dx[q];
+        }
       }
+      for (int a = 0; a < 2; a++)
+        for (int q = 0; q < NB; q++)
+          for (int i = 0; i < nt; i++)
+            Ntp[(gsize) a * nt * NB + (gsize) i * NB + q] = Npt[(gsize) a * nt * NB + (gsize) q * nt + i];
       rms = sqrt (sum_sq / MAX (n_pix, 1u));
       cost = sum_sq + penalty (E, smooth);
       /* The curvature penalty's share. */
@@ -593,6 +606,7 @@ out:
   g_free (Hs);
   g_free (Ntt);
   g_free (Ntp);
+  g_free (Npt);
   g_free (Npp);
   g_free (gt);
   g_free (Y);

@@ -85,7 +85,7 @@ typedef struct {
                                 tags), fit the frame's clipped edge profile with all its tags'
                                 corners and take those corners (docs/REFINEMENT.md, "Edges along
                                 the pixel axes": the edge fit alone leaves µm there), unless
-                                the fit fails or moves a corner by more than 0.5 px; ~0.1 s a
+                                the fit fails or moves a corner by more than 0.5 px; ~40 ms a
                                 frame for 4 tags, only on such frames; default TRUE */
 } TpDetectorParams;
 
