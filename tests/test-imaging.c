@@ -178,10 +178,10 @@ check (void **state, const Condition *c)
  *   defocus 1.5 x8   0.036  0.461   (325.5)
  *   defocus 0.6 px   0.022  0.144   (0.31)
  *   defocus 4 px     0.039  0.227   (0.54)
- *   x2, square       0.012  0.529   (60.4)   the edge fit alone 0.345 / 7.8
- *   x4, square       0.013  0.233   (119.6)  the edge fit alone 0.288 / 7.4
- *   x2, turned 1°    0.0048 0.044   (62.8)   the edge fit alone 0.021 / 0.274
- *   x4, turned 1°    0.0039 0.111   (119.2)  the edge fit alone 0.026 / 0.243
+ *   x2, square       0.011  0.395   (60.4)   the edge fit alone 0.345 / 7.8
+ *   x4, square       0.011  0.227   (119.6)  the edge fit alone 0.288 / 7.4
+ *   x2, turned 1°    0.0049 0.045   (62.8)   the edge fit alone 0.021 / 0.274
+ *   x4, turned 1°    0.0040 0.112   (119.2)  the edge fit alone 0.026 / 0.243
  * (square and turned: the detector's profile fit, 2026-12-25, fourth session; the edge fit
  * alone is TpDetectorParams.fit_profile off) */
 CONDITION_TEST (test_ideal, "ideal", 1, 1, 0, 0.8, 0, 0.05, 0.4, 0)
@@ -201,7 +201,7 @@ CONDITION_TEST (test_defocus_4, "defocus 4 px", 1, 1, 0, 4, 0, 0.1, 0.6, 0)
 /* Square to the sensor, and turned 1° about the optical axis: clipped edges along the pixel
  * axes, where the detector fits the frame's clipped edge profile. */
 CONDITION_TEST (test_square_x2, "x2, square", 2, 1, 0, 0.8, 0, 0.03, 1.1, 20, TRUE, 0.0)
-CONDITION_TEST (test_square_x4, "x4, square", 4, 1, 0, 0.8, 0, 0.035, 0.6, 40, TRUE, 0.0)
+CONDITION_TEST (test_square_x4, "x4, square", 4, 1, 0, 0.8, 0, 0.03, 0.6, 40, TRUE, 0.0)
 CONDITION_TEST (test_square_turned_x2, "x2, turned 1°", 2, 1, 0, 0.8, 0, 0.014, 0.13, 20, TRUE,
     1.0)
 CONDITION_TEST (test_square_turned_x4, "x4, turned 1°", 4, 1, 0, 0.8, 0, 0.012, 0.33, 40, TRUE,

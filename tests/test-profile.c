@@ -154,17 +154,20 @@ check (const char *name, double exposure, int blur_cells, double max_corner_px,
 }
 
 /* Limits ≤ 3× the measured worst over the 6 poses (corner px, x/y µm, z µm; the detector's in
- * brackets), 2026-12-25:
- *   x2               0.013  0.017  0.22   (0.21  0.46  9.5)
- *   x4               0.037  0.051  0.44   (0.15  0.32  8.1)
- *   x2, optics blur  0.009  0.010  0.14   (0.10  0.23  5.5)
- *   x4, optics blur  0.039  0.079  0.19   (0.16  0.33  5.0)
- *   x1               0.027  0.031  0.23   (0.013 0.014 0.17)  no clipping: the fit is not for it */
+ * brackets), 2026-12-25, the curvature weight 5:
+ *   x2               0.018  0.024  0.22   (0.21  0.46  9.5)
+ *   x4               0.045  0.056  0.30   (0.15  0.32  8.1)
+ *   x2, optics blur  0.011  0.013  0.15   (0.10  0.23  5.5)
+ *   x4, optics blur  0.039  0.080  0.21   (0.16  0.33  5.0)
+ *   x1               0.042  0.054  0.26   (0.013 0.014 0.17)  no clipping: the fit is not for it
+ * With the weight 10: 0.013 0.017 0.22, 0.037 0.051 0.44, 0.009 0.010 0.14, 0.039 0.079 0.19,
+ * 0.027 0.031 0.23; 5 lowers the bias it puts on z (test-imaging's x2 square 0.53 → 0.40 µm;
+ * without noise, its worst pose −0.32 → −0.15 µm) at some cost in x/y noise. */
 #define PROFILE_TEST(fn, ...) static void fn (void **state) { check (__VA_ARGS__); }
 
 /* name, exposure, blur cells; limits: corner px, x/y µm, z µm; whether the frame clips */
 PROFILE_TEST (test_exposure_2, "x2", 2.0, 1, 0.04, 0.05, 0.6, TRUE)
-PROFILE_TEST (test_exposure_4, "x4", 4.0, 1, 0.1, 0.15, 1.2, TRUE)
+PROFILE_TEST (test_exposure_4, "x4", 4.0, 1, 0.1, 0.15, 0.85, TRUE)
 PROFILE_TEST (test_optics_2, "x2, optics blur", 2.0, 2, 0.027, 0.03, 0.4, TRUE)
 PROFILE_TEST (test_optics_4, "x4, optics blur", 4.0, 2, 0.1, 0.2, 0.5, TRUE)
 PROFILE_TEST (test_unclipped, "x1", 1.0, 1, 0.08, 0.09, 0.6, FALSE)
@@ -176,8 +179,11 @@ static void
 test_through_detector (void **state)
 {
   static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
-  static const struct { double exposure, rz; gboolean fits; } cases[] = {
-    { 2.0, 0.0, TRUE }, { 1.0, 0.0, FALSE }, { 2.0, 1.0, TRUE }, { 2.0, 3.0, FALSE },
+  /* limits ≤ 3× the worst measured, x/y and z µm (2026-12-25: 0.030 / 0.145, 0.0063 / 0.049,
+   * 0.0060 / 0.086, 0.0085 / 0.094) */
+  static const struct { double exposure, rz; gboolean fits; double max_xy, max_z; } cases[] = {
+    { 2.0, 0.0, TRUE, 0.075, 0.4 }, { 1.0, 0.0, FALSE, 0.016, 0.15 },
+    { 2.0, 1.0, TRUE, 0.015, 0.25 }, { 2.0, 3.0, FALSE, 0.021, 0.27 },
   };
   GError *error = NULL;
   TpCamera cam;
@@ -220,9 +226,9 @@ test_through_detector (void **state)
     }
     print_message ("exposure x%g, rz %g°: fitted %d, worst x/y %.4f um, z %.3f um\n",
         cases[c].exposure, cases[c].rz, cases[c].fits, worst_xy, worst_z);
-    /* the detector's own limits where it fits (test-imaging's at 1°), the fit's head-on */
-    assert_true (worst_xy <= 0.06);
-    assert_true (worst_z <= 0.8);
+    if (worst_xy > cases[c].max_xy || worst_z > cases[c].max_z)
+      fail_msg ("x%g, rz %g°: x/y %.4f um (limit %g), z %.3f um (limit %g)", cases[c].exposure,
+          cases[c].rz, worst_xy, cases[c].max_xy, worst_z, cases[c].max_z);
     tp_detector_free (det);
   }
   g_array_unref (dets);
@@ -235,7 +241,7 @@ test_through_detector (void **state)
  * without noise and with 2 DN. The start profile binned from such pixels was a staircase; its
  * curvature penalty drove the first step and threw the corners 1e11 px away on 4 of 6
  * noise-free poses, and the fit said it converged. Measured worst of 3 poses, 2026-12-25:
- * 0.0041 px without noise, 0.0128 px with (the edge fit alone 0.070). */
+ * 0.0041 px without noise, 0.0150 px with (the edge fit alone 0.074). */
 static void
 test_one_tag (void **state)
 {

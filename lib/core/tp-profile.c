@@ -14,9 +14,11 @@
  * weight starts stiff (SMOOTH_START) and is quartered each step down to SMOOTH: a free profile at
  * once would absorb the start's errors into its shape (each boundary's samples define it on
  * their own phase grid) and the geometry would stay where it started. SMOOTH was set on three
- * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c); quartering
- * instead of halving took 13 steps down to 8 and changed no figure of the tests by more than
- * 5 %. The start's
+ * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c), then lowered
+ * from 10 to 5: it biases z (a stiff profile misplaces the clip's kink, the same on every
+ * edge), −0.32 → −0.15 µm on the worst of test-imaging's head-on poses without noise, at some
+ * cost in x/y noise; 3 raised x/y past 0.05 µm at ×4. Quartering instead of halving took 13
+ * steps down to 8 and changed no figure of the tests by more than 5 %. The start's
  * profile is the best one at the start's geometry, and no step moves a corner by more than
  * MAX_STEP_PX: where the boundaries sit at few sub-pixel phases, a profile binned from the
  * pixels is a staircase whose curvature penalty drove the first step, and that step threw a
@@ -36,7 +38,7 @@
 #define NB ((int) (2.0 * U_MAX / TP_PROFILE_KNOT_PX + 0.5) + 1)
 #define CELL_FROM 0.3                            /* the middle of each module's boundary: */
 #define CELL_TO 0.7                              /* away from the modules' corners */
-#define SMOOTH 10                                /* curvature weight, per DN² of residual */
+#define SMOOTH 5                                /* curvature weight, per DN² of residual */
 #define SMOOTH_START 1e4                         /* continuation: from a stiff profile */
 #define SMOOTH_RATE 0.25                         /* per step, down to SMOOTH */
 #define DAMPING 0.1                              /* Levenberg's, relative to the diagonal */
