@@ -659,6 +659,7 @@ tag_from_detection (const TpDetection * d, TagposeTag * tag)
   tag->bloom_shared_sd_px = d->bloom_shared_sd_px;
   tag->bloom_own_sd_px = d->bloom_own_sd_px;
   tag->tracked = d->tracked;
+  tag->profile_fitted = d->profile_fitted;
 }
 
 static GstFlowReturn
@@ -716,8 +717,8 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
   /* Over-exposed frames: one warning per run of them. The bloom correction keeps the poses
    * right, but clipped edges carry less information, and an edge along the pixel rows or
    * columns keeps the error of where it falls between them (docs/REFINEMENT.md) unless the
-   * frame's profile fit took the corners (it runs by default; not on 16-bit frames, with lens
-   * distortion, or where it fails). */
+   * frame's profile fit took the corners (it runs by default, unless fit-profile=false or
+   * where it is refused). */
   if (saturated > 0 && !self->overexposed) {
     TpDetectorStats stats;
     guint aligned = 0;
@@ -871,8 +872,8 @@ gst_tagpose_apriltag_detect_class_init (GstTagposeApriltagDetectClass * klass)
           "On frames that clip with tag edges near the pixel rows or columns (under 16 px of "
           "them), fit the frame's clipped edge profile with all its tags' corners and take "
           "those unless the fit fails or moves a corner by more than 0.5 px (the edge fit alone "
-          "leaves micrometres there; ~40 ms a frame for 4 tags, only on such frames). 8-bit "
-          "frames without lens distortion", defaults.fit_profile, flags));
+          "leaves micrometres there; ~40 ms a frame for 4 tags, only on such frames). With the "
+          "lens model when one is given", defaults.fit_profile, flags));
   g_object_class_install_property (gobject_class, PROP_REDETECT_INTERVAL,
       g_param_spec_uint ("redetect-interval", "Redetect interval",
           "With tracking: search the whole frame at least every this many frames, so that a "

@@ -572,6 +572,8 @@ detection_from_tag (const TagposeTag * tag, TpDetection * d)
     .saturated_fraction = tag->saturated_fraction,
     .bloom_shared_sd_px = tag->bloom_shared_sd_px,
     .bloom_own_sd_px = tag->bloom_own_sd_px,
+    .tracked = tag->tracked,
+    .profile_fitted = tag->profile_fitted,
   };
   memcpy (d->center, tag->center, sizeof d->center);
   memcpy (d->corners, tag->corners, sizeof d->corners);

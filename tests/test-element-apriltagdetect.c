@@ -735,6 +735,8 @@ run_exposures (const double *exposure, int n, gboolean square, double rz_deg,
     assert_non_null (meta);
     assert_int_equal (meta->n_tags, 1);
     assert_true (meta->tags[0].refined);
+    /* the profile fit takes the corners of clipped tags square to the sensor */
+    assert_int_equal (meta->tags[0].profile_fitted, square && fit_profile && exposure[f] > 1.0);
     print_message ("exposure x%g: bloom %.4f px, %.1f %% clipped at the edges, edges across "
         "%.1f px of rows or columns\n", exposure[f], meta->tags[0].bloom_px,
         100.0 * meta->tags[0].saturated_fraction, tp_quad_axis_sweep_px (meta->tags[0].corners));
@@ -832,6 +834,7 @@ test_fit_profile (void **state)
     const TpLutTag *t = tp_lut_find (lut, meta->tags[k].id);
     double want[4][2];
     assert_non_null (t);
+    assert_true (meta->tags[k].profile_fitted);
     tp_camera_project (&cam, &pose, &t->corners[0][0], 4, &want[0][0]);
     for (int c = 0; c < 4; c++)
       worst = MAX (worst, hypot (meta->tags[k].corners[c][0] - want[c][0],

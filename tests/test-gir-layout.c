@@ -29,6 +29,7 @@ static const Field tag_fields[] = {
   F (TagposeTag, center), F (TagposeTag, corners), F (TagposeTag, refined),
   F (TagposeTag, bloom_px), F (TagposeTag, saturated_fraction), F (TagposeTag, edge_cov),
   F (TagposeTag, bloom_shared_sd_px), F (TagposeTag, bloom_own_sd_px), F (TagposeTag, tracked),
+  F (TagposeTag, profile_fitted),
 };
 static const Field tag_pose_fields[] = {
   F (TagposeTagPose, tag_id), F (TagposeTagPose, array_in_camera), F (TagposeTagPose, rms_px),

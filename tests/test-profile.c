@@ -94,7 +94,7 @@ measure (double exposure, int blur_cells, Result *res)
       tags[n].modules = modules[n];
       n++;
     }
-    if (!tp_profile_fit (img, CROP_PX, CROP_PX, CROP_PX, tags, n, &st, &error))
+    if (!tp_profile_fit (img, CROP_PX, CROP_PX, CROP_PX, 0, NULL, tags, n, &st, &error))
       fail_msg ("pose %d: %s", i, error->message);
     print_message ("pose %d: %d samples, %d steps, rms %.2f DN\n", i, st.n_samples,
         st.iterations, st.rms_dn);
@@ -283,7 +283,7 @@ test_one_tag (void **state)
       memcpy (tag.corners, d->corners, sizeof tag.corners);
       assert_true (tp_refine_modules_for ("tag36h11", d->id, modules, &tag.width_at_border));
       tag.modules = modules;
-      if (!tp_profile_fit (img, 320, 240, 320, &tag, 1, &st, &error))
+      if (!tp_profile_fit (img, 320, 240, 320, 0, NULL, &tag, 1, &st, &error))
         fail_msg ("noise %g, pose %d: %s", noise[v], i, error->message);
       /* the boundaries' phases leave most of the pixel unseen */
       assert_true (st.phase_gap_px >= 0.5);
@@ -359,6 +359,102 @@ test_drawn_tag (void **state)
   g_free (img);
 }
 
+/* Through the detector with the fit and without it (the edge fit alone), ×2 square to the
+ * sensor, 3 poses, the crop's camera @cam (its lens, if any, given to the detector), 8-bit
+ * frames (@bits 0) or 16-bit ones of @bits: the fit must run, be within @max_xy_um and
+ * @max_z_um, and many times nearer the truth in z than the edge fit. */
+static void
+check_against_edge_fit (const char *name, const TpCamera *cam, const TpLut *lut, int bits,
+    guint32 seed, double max_xy_um, double max_z_um)
+{
+  static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
+  GError *error = NULL;
+  guint16 *img = g_malloc (sizeof (guint16) * CROP_PX * CROP_PX);   /* or 8-bit pixels */
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+  double worst_xy[2] = { 0.0, 0.0 }, worst_z[2] = { 0.0, 0.0 };
+
+  for (int v = 0; v < 2; v++) {
+    TpDetectorParams dp;
+    TpDetector *det;
+    tp_detector_params_init (&dp);
+    dp.tracking = FALSE;
+    dp.camera = cam;
+    dp.fit_profile = v == 1;
+    det = tp_detector_new (&dp, &error);
+    g_assert_no_error (error);
+    for (int i = 0; i < 3; i++) {
+      TpPose truth;
+      TpRenderParams rp;
+      TpDetectorStats st;
+      TpJointParams jp;
+      TpJointPose out;
+      tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
+          TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, 0, &truth);
+      tp_render_params_init (&rp);
+      rp.exposure = 2.0;
+      rp.noise_sigma = 2.0;
+      rp.seed = seed + i;
+      if (bits == 0) {
+        assert_true (tp_render (lut, cam, &truth, &rp, (guint8 *) img, CROP_PX, &error));
+        assert_true (tp_detector_detect (det, (const guint8 *) img, CROP_PX, CROP_PX, CROP_PX,
+                dets, NULL, &error));
+      } else {
+        assert_true (tp_render_u16 (lut, cam, &truth, &rp, bits, img, 2 * CROP_PX, &error));
+        assert_true (tp_detector_detect_u16 (det, img, CROP_PX, CROP_PX, 2 * CROP_PX, bits,
+                dets, NULL, &error));
+      }
+      assert_int_equal (dets->len, 4);
+      tp_detector_get_stats (det, &st);
+      assert_int_equal (st.profile_fitted, v == 1);
+      tp_joint_params_init (&jp);
+      assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, cam, lut, &jp,
+              (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
+      for (int a = 0; a < 2; a++)
+        worst_xy[v] = MAX (worst_xy[v], 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
+      worst_z[v] = MAX (worst_z[v], 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
+    }
+    tp_detector_free (det);
+  }
+  print_message ("%s: worst x/y %.4f um, z %.3f um (the edge fit alone %.4f, %.3f um)\n", name,
+      worst_xy[1], worst_z[1], worst_xy[0], worst_z[0]);
+  if (worst_xy[1] > max_xy_um || worst_z[1] > max_z_um)
+    fail_msg ("%s: x/y %.4f um (limit %g), z %.3f um (limit %g)", name, worst_xy[1], max_xy_um,
+        worst_z[1], max_z_um);
+  assert_true (worst_z[0] > 4.0 * worst_z[1]);
+  g_array_unref (dets);
+  g_free (img);
+}
+
+/* The lens: a crop whose camera has strong radial and some tangential distortion (k1 −5, p1
+ * 0.001: a tag's edges bow by ~0.2 px, its corners move by ~3 px), given to the detector: the
+ * boundaries are straight in ideal pixels, the profile is in image pixels. Measured,
+ * 2026-12-25: x/y 0.0024 µm, z 0.090 µm (the edge fit alone 0.18, 4.3 µm); with the lens left
+ * out of the fit, the fit is refused. */
+static void
+test_lens (void **state)
+{
+  TpCamera cam;
+  TpLut *lut = load_crop (&cam);
+
+  cam.n_dist = 5;
+  cam.dist[0] = -5.0;
+  cam.dist[2] = 0.001;
+  check_against_edge_fit ("lens", &cam, lut, 0, 400, 0.007, 0.27);
+  tp_lut_free (lut);
+}
+
+/* 12-bit frames (tp_detector_detect_u16): the fit reads the 16-bit pixels. Measured,
+ * 2026-12-25: x/y 0.021 µm, z 0.096 µm (the edge fit alone 0.39, 9.4 µm). */
+static void
+test_u16 (void **state)
+{
+  TpCamera cam;
+  TpLut *lut = load_crop (&cam);
+
+  check_against_edge_fit ("12-bit", &cam, lut, 12, 500, 0.06, 0.28);
+  tp_lut_free (lut);
+}
+
 int
 main (void)
 {
@@ -371,6 +467,8 @@ main (void)
     cmocka_unit_test (test_through_detector),
     cmocka_unit_test (test_one_tag),
     cmocka_unit_test (test_drawn_tag),
+    cmocka_unit_test (test_lens),
+    cmocka_unit_test (test_u16),
   };
   return cmocka_run_group_tests (tests, NULL, NULL);
 }

@@ -378,6 +378,7 @@ init_detection (TpDetection *out)
       out->edge_cov[e][k] = NAN;
   out->bloom_shared_sd_px = out->bloom_own_sd_px = 0.0;
   out->tracked = FALSE;
+  out->profile_fitted = FALSE;
 }
 
 /* Copies @ad into @out, moving every coordinate by -0.5 px (libapriltag -> OpenCV). */
@@ -586,7 +587,7 @@ pool_bloom (const TpDetector *det, GArray *dets)
  * with an edge near a pixel axis (under PROFILE_MAX_SWEEP_PX of rows or columns), where the
  * window sum keeps the clipped edges' pixel-phase error, and takes those corners unless the fit
  * fails or moves a corner by more than PROFILE_MAX_MOVE_PX (then the frame keeps the edge
- * fit's). 8-bit frames without lens distortion, for now. */
+ * fit's). */
 #define PROFILE_MAX_MOVE_PX 0.5       /* the edge fit's corners are off by at most ~0.2 px there */
 #define PROFILE_MAX_SWEEP_PX 16.0      /* an edge that crosses fewer rows or columns (2° on the
                                           paper's 450 px tags) keeps the window sum's phase
@@ -603,7 +604,7 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
   guint *index, m = 0;
   gboolean aligned = FALSE;
 
-  if (f->bits != 0 || distortion_of (det) != NULL || n == 0)
+  if (n == 0)
     return;
   for (guint i = 0; i < n; i++) {
     const TpDetection *d = &g_array_index (dets, TpDetection, i);
@@ -627,7 +628,8 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
     index[m++] = i;
   }
   if (m > 0
-      && tp_profile_fit (f->data, f->width, f->height, f->stride, tags, (int) m, NULL, NULL)) {
+      && tp_profile_fit (f->data, f->width, f->height, f->stride, f->bits, distortion_of (det),
+          tags, (int) m, NULL, NULL)) {
     double worst = 0.0;
     for (guint k = 0; k < m; k++) {
       const TpDetection *d = &g_array_index (dets, TpDetection, index[k]);
@@ -645,6 +647,7 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
         memcpy (d->corners, tags[k].corners, sizeof d->corners);
         memcpy (d->H, H, sizeof H);
         memcpy (d->center, centre, sizeof centre);
+        d->profile_fitted = TRUE;
       }
       det->stats.profile_fitted = TRUE;
     }

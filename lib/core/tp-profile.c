@@ -58,94 +58,161 @@ typedef struct {
   int pol;               /* +1: white towards +i */
   int q;                 /* the row (axis 0) or column (axis 1) */
   int i0;                /* first pixel along it */
+  double P0[2], D[2];    /* the window's middle pixel in ideal pixels, and the ideal-pixel step
+                            of one image pixel along the axis there (the lens is affine over
+                            the window) */
   double v[N_PIX];       /* the pixels, DN */
 } Sample;
 
-/* Where the image line through @H(T0), @H(T1) crosses row (axis 0) or column (axis 1) @q. */
+/* Where the boundary, the ideal-pixel line through @H(T0), @H(T1), crosses the sample's row
+ * (axis 0) or column (axis 1), in image pixels along it. */
 static double
 crossing (const double H[9], const Sample *s)
 {
-  double a[2], b[2];
-  const int o = s->axis == 0 ? 1 : 0;    /* the coordinate that is @q */
+  double a[2], b[2], e[2];
 
   tp_maths_homography_apply (H, s->T0[0], s->T0[1], a);
   tp_maths_homography_apply (H, s->T1[0], s->T1[1], b);
-  return a[1 - o] + (b[1 - o] - a[1 - o]) * (s->q - a[o]) / (b[o] - a[o]);
+  e[0] = b[0] - a[0];
+  e[1] = b[1] - a[1];
+  /* P0 + t·D on the line: e × (P0 + t·D − a) = 0 */
+  return s->i0 + HALF + (e[0] * (a[1] - s->P0[1]) - e[1] * (a[0] - s->P0[0]))
+      / (e[0] * s->D[1] - e[1] * s->D[0]);
 }
 
-/* The samples of tag @t (index @k) into @out (grown). FALSE when its homography is degenerate. */
+/* Ideal pixels → image pixels (adds @cam's distortion; NULL: the same), @n points in place. */
+static void
+ideal_to_image (const TpCamera *cam, double *pts, int n)
+{
+  double *rays;
+
+  if (cam == NULL)
+    return;
+  rays = g_new (double, 3 * n);
+  for (int i = 0; i < n; i++) {
+    rays[3 * i] = (pts[2 * i] - cam->K[2]) / cam->K[0];
+    rays[3 * i + 1] = (pts[2 * i + 1] - cam->K[5]) / cam->K[4];
+    rays[3 * i + 2] = 1.0;
+  }
+  tp_camera_project (cam, NULL, rays, n, pts);
+  g_free (rays);
+}
+
+/* The samples of tag @t (index @k; its corners in ideal pixels) into @out (grown), their
+ * P0 and D left for set_lens. FALSE when its homography is degenerate. */
 static gboolean
-tag_samples (const guint8 *data, int width, int height, int stride, const TpProfileTag *t,
-    int k, GArray *out)
+tag_samples (const guint8 *data, int width, int height, int stride, int bits, const TpCamera *cam,
+    const double corners[4][2], const TpProfileTag *t, int k, GArray *out)
 {
   const int w = t->width_at_border;
   double H[9];
 
-  if (!tp_quad_homography ((const double (*)[2]) t->corners, H))
+  if (!tp_quad_homography (corners, H))
     return FALSE;
   for (int family = 0; family < 2; family++)       /* 0: tag lines X = const, 1: Y = const */
     for (int j = 0; j <= w; j++) {
       const double L = -1.0 + 2.0 * j / w;
-      double T0[2], T1[2], A[2], B[2];
+      double T0[2], T1[2], AB[2][2];
       int axis;
       T0[family] = T1[family] = L;
       T0[1 - family] = -1.0;
       T1[1 - family] = 1.0;
-      tp_maths_homography_apply (H, T0[0], T0[1], A);
-      tp_maths_homography_apply (H, T1[0], T1[1], B);
+      tp_maths_homography_apply (H, T0[0], T0[1], AB[0]);
+      tp_maths_homography_apply (H, T1[0], T1[1], AB[1]);
+      ideal_to_image (cam, &AB[0][0], 2);
       /* A boundary nearer vertical is read along rows. */
-      axis = fabs (B[1] - A[1]) >= fabs (B[0] - A[0]) ? 0 : 1;
+      axis = fabs (AB[1][1] - AB[0][1]) >= fabs (AB[1][0] - AB[0][0]) ? 0 : 1;
       for (int m = 0; m < w; m++) {
         /* The modules before (−) and after (+) the line in cell m; outside is white. */
         const int bx0 = family == 0 ? j - 1 : m, by0 = family == 0 ? m : j - 1;
         const int bx1 = family == 0 ? j : m, by1 = family == 0 ? m : j;
         const gboolean w0 = bx0 < 0 || by0 < 0 || t->modules[by0 * w + bx0] != 0;
         const gboolean w1 = bx1 >= w || by1 >= w || t->modules[by1 * w + bx1] != 0;
-        double P[2], C0[2], C1[2], lo, hi, probe[2];
+        double P[2], C[2][2], lo, hi, probe[2][2];
         int pol;
         if (w0 == w1)
           continue;
         /* Which way along the run is white: the image of a point a little to its side. */
         P[family] = L + (w1 ? 0.25 : -0.25) * 2.0 / w;
         P[1 - family] = -1.0 + (m + 0.5) * 2.0 / w;
-        tp_maths_homography_apply (H, P[0], P[1], probe);
-        {
-          double Q[2], on[2];
-          Q[family] = L;
-          Q[1 - family] = P[1 - family];
-          tp_maths_homography_apply (H, Q[0], Q[1], on);
-          pol = probe[axis] > on[axis] ? 1 : -1;
-        }
-        /* The middle of the cell along the line. */
+        tp_maths_homography_apply (H, P[0], P[1], probe[0]);
         P[family] = L;
+        tp_maths_homography_apply (H, P[0], P[1], probe[1]);
+        ideal_to_image (cam, &probe[0][0], 2);
+        pol = probe[0][axis] > probe[1][axis] ? 1 : -1;
+        /* The middle of the cell along the line. */
         P[1 - family] = -1.0 + (m + CELL_FROM) * 2.0 / w;
-        tp_maths_homography_apply (H, P[0], P[1], C0);
+        tp_maths_homography_apply (H, P[0], P[1], C[0]);
         P[1 - family] = -1.0 + (m + CELL_TO) * 2.0 / w;
-        tp_maths_homography_apply (H, P[0], P[1], C1);
-        lo = MIN (C0[1 - axis], C1[1 - axis]);
-        hi = MAX (C0[1 - axis], C1[1 - axis]);
+        tp_maths_homography_apply (H, P[0], P[1], C[1]);
+        ideal_to_image (cam, &C[0][0], 2);
+        lo = MIN (C[0][1 - axis], C[1][1 - axis]);
+        hi = MAX (C[0][1 - axis], C[1][1 - axis]);
         for (int q = (int) ceil (lo); q <= (int) floor (hi); q++) {
           Sample s;
-          double x;
+          /* Where the image of the cell's middle crosses the row: straight enough here. */
+          const double x = C[0][axis] + (C[1][axis] - C[0][axis]) * (q - C[0][1 - axis])
+              / (C[1][1 - axis] - C[0][1 - axis]);
           s.tag = k;
           s.axis = axis;
           memcpy (s.T0, T0, sizeof T0);
           memcpy (s.T1, T1, sizeof T1);
           s.pol = pol;
           s.q = q;
-          x = crossing (H, &s);
           s.i0 = (int) lround (x) - HALF;
           if (q < 0 || q >= (axis == 0 ? height : width) || s.i0 < 0
               || s.i0 + N_PIX > (axis == 0 ? width : height))
             continue;
-          for (int d = 0; d < N_PIX; d++)
-            s.v[d] = axis == 0 ? data[(gsize) q * stride + s.i0 + d]
-                : data[(gsize) (s.i0 + d) * stride + q];
+          for (int d = 0; d < N_PIX; d++) {
+            const int px = axis == 0 ? s.i0 + d : q, py = axis == 0 ? q : s.i0 + d;
+            const guint8 *row = data + (gsize) py * stride;
+            s.v[d] = bits == 0 ? row[px] : ((const guint16 *) row)[px];
+          }
           g_array_append_val (out, s);
         }
       }
     }
   return TRUE;
+}
+
+/* Each sample's window middle in ideal pixels and the ideal step of one pixel along its axis
+ * (@cam NULL: the image pixels themselves). */
+static void
+set_lens (const TpCamera *cam, GArray *samples)
+{
+  const guint n = samples->len;
+  double *pts;
+
+  if (cam == NULL) {
+    for (guint s = 0; s < n; s++) {
+      Sample *sm = &g_array_index (samples, Sample, s);
+      const int ic = sm->i0 + HALF;
+      sm->P0[0] = sm->axis == 0 ? ic : sm->q;
+      sm->P0[1] = sm->axis == 0 ? sm->q : ic;
+      sm->D[0] = sm->axis == 0 ? 1.0 : 0.0;
+      sm->D[1] = sm->axis == 0 ? 0.0 : 1.0;
+    }
+    return;
+  }
+  pts = g_new (double, 6 * (gsize) n);   /* the middle and a pixel either side */
+  for (guint s = 0; s < n; s++) {
+    const Sample *sm = &g_array_index (samples, Sample, s);
+    for (int e = -1; e <= 1; e++) {
+      double *p = pts + 6 * s + 2 * (e + 1);
+      const double ic = sm->i0 + HALF + e;
+      p[0] = sm->axis == 0 ? ic : sm->q;
+      p[1] = sm->axis == 0 ? sm->q : ic;
+    }
+  }
+  tp_camera_undistort_points (cam, pts, 3 * (int) n, pts);
+  for (guint s = 0; s < n; s++) {
+    Sample *sm = &g_array_index (samples, Sample, s);
+    const double *p = pts + 6 * s;
+    memcpy (sm->P0, p + 2, sizeof sm->P0);
+    sm->D[0] = 0.5 * (p[4] - p[0]);
+    sm->D[1] = 0.5 * (p[5] - p[1]);
+  }
+  g_free (pts);
 }
 
 /* The widest circular span of sub-pixel phase, px, that none of @samples' boundaries (at the
@@ -335,10 +402,11 @@ profile_alone (const GArray *samples, const double *Hs, double smooth, double *b
 }
 
 gboolean
-tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfileTag *tags,
-    int n, TpProfileStats *stats, GError **error)
+tp_profile_fit (const void *data, int width, int height, int stride, int bits,
+    const TpCamera *camera, TpProfileTag *tags, int n, TpProfileStats *stats, GError **error)
 {
   GArray *samples = g_array_new (FALSE, FALSE, sizeof (Sample));
+  double *ideal0 = NULL;   /* the start's corners in ideal pixels */
   const int nt = 8 * n;
   double *theta = NULL, *E = NULL, *Ntt = NULL, *Ntp = NULL, *Npt = NULL, *Npp = NULL, *gt = NULL;
   double *Hs = NULL, *Y = NULL, *y = NULL, rms = NAN, last = INFINITY;
@@ -347,13 +415,22 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
   gboolean ok = FALSE;
   int it = 0;
 
-  if (data == NULL || tags == NULL || n <= 0 || width < 2 || height < 2 || stride < width) {
+  if (data == NULL || tags == NULL || n <= 0 || width < 2 || height < 2 || bits < 0 || bits > 16
+      || stride < width * (bits == 0 ? 1 : 2)) {
     g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_INVALID_ARG, "profile fit: bad arguments");
     goto out;
   }
+  if (camera != NULL && !tp_camera_has_distortion (camera))
+    camera = NULL;
+  ideal0 = g_new (double, nt);
   for (int k = 0; k < n; k++) {
+    if (camera != NULL)
+      tp_camera_undistort_points (camera, &tags[k].corners[0][0], 4, ideal0 + 8 * k);
+    else
+      memcpy (ideal0 + 8 * k, tags[k].corners, 8 * sizeof (double));
     if (tags[k].modules == NULL || tags[k].width_at_border < 3 || tags[k].width_at_border > 16
-        || !tag_samples (data, width, height, stride, &tags[k], k, samples)) {
+        || !tag_samples (data, width, height, stride, bits, camera,
+            (const double (*)[2]) (ideal0 + 8 * k), &tags[k], k, samples)) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
           "profile fit: tag %d has no usable quad or module map", k);
       goto out;
@@ -364,10 +441,9 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
         "profile fit: %u pixel rows across boundaries, too few", samples->len);
     goto out;
   }
+  set_lens (camera, samples);
 
-  theta = g_new (double, nt);
-  for (int k = 0; k < n; k++)
-    memcpy (theta + 8 * k, tags[k].corners, 8 * sizeof (double));
+  theta = g_memdup2 (ideal0, sizeof (double) * nt);
   E = g_new0 (double, 2 * NB);
   Hs = g_new (double, 9 * 9 * n);
   Ntt = g_new (double, (gsize) nt * nt);
@@ -555,8 +631,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
    * corners with their best profile are (the continuation can lead elsewhere on a flat cost). */
   {
     double start_cost, span = INFINITY;
-    for (int k = 0; k < n; k++)
-      memcpy (theta1 + 8 * k, tags[k].corners, 8 * sizeof (double));
+    memcpy (theta1, ideal0, sizeof (double) * nt);
     if (!homographies (theta1, n, Hs1) || !profile_alone (samples, Hs1, SMOOTH, Npp, E1))
       goto degenerate;
     start_cost = residual_sum (samples, Hs1, E1) + penalty (E1, SMOOTH);
@@ -586,6 +661,7 @@ tp_profile_fit (const guint8 *data, int width, int height, int stride, TpProfile
       goto out;
     }
   }
+  ideal_to_image (camera, theta, 4 * n);
   for (int k = 0; k < n; k++)
     memcpy (tags[k].corners, theta + 8 * k, 8 * sizeof (double));
   if (stats != NULL) {
@@ -603,6 +679,7 @@ degenerate:
       "profile fit: the system became degenerate at step %d", it);
 out:
   g_array_unref (samples);
+  g_free (ideal0);
   g_free (theta);
   g_free (E);
   g_free (Hs);

@@ -16,6 +16,8 @@
 
 #include <glib.h>
 
+#include <tagpose/tp-camera.h>
+
 G_BEGIN_DECLS
 
 #define TP_PROFILE_HALF_PX 5           /* pixels read either side of a boundary */
@@ -23,7 +25,7 @@ G_BEGIN_DECLS
 
 /* One tag. Plain data; @modules borrowed. */
 typedef struct {
-  double corners[4][2];     /* in: the start (px, libapriltag order, a distortion-free image);
+  double corners[4][2];     /* in: the start (image px, libapriltag order);
                                out: the fit */
   const guint8 *modules;    /* its module map, width_at_border² (tp_refine_modules_for) */
   int width_at_border;      /* modules across the quad, 3..16 */
@@ -39,11 +41,13 @@ typedef struct {
                                worse axis, at the start) */
 } TpProfileStats;
 
-/* Fits the profile and the corners of the @n tags to the 8-bit frame @data (@stride bytes per
- * row). FALSE with an error (corners untouched) when a tag is degenerate, the boundaries give
+/* Fits the profile and the corners of the @n tags to the frame @data (borrowed; @stride bytes
+ * per row; @bits 0: 8-bit pixels, else 16-bit ones with that many significant bits). @camera (borrowed, may be NULL) gives the lens: its distortion is removed from the
+ * geometry (the boundaries are straight lines in ideal pixels), the profile stays in image
+ * pixels, where the blur and the clipping happen. FALSE with an error (corners untouched) when a tag is degenerate, the boundaries give
  * too few pixels, the fit does not converge, ends no lower than its start's cost, or leaves an
  * RMS residual over 5 % of the pixels' range (the model does not hold: drawn tags). */
-gboolean tp_profile_fit (const guint8 *data, int width, int height, int stride,
-    TpProfileTag *tags, int n, TpProfileStats *stats, GError **error);
+gboolean tp_profile_fit (const void *data, int width, int height, int stride, int bits,
+    const TpCamera *camera, TpProfileTag *tags, int n, TpProfileStats *stats, GError **error);
 
 G_END_DECLS

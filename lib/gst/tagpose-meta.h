@@ -37,6 +37,8 @@ typedef struct {
   gboolean tracked;         /* measured by tracking from the last frame (apriltagdetect
                                tracking=true; hamming and decision_margin are then the id
                                check's), else found by libapriltag's search */
+  gboolean profile_fitted;  /* the corners are the frame's clipped edge profile fit's
+                               (apriltagdetect fit-profile), else the edge fit's */
 } TagposeTag;
 
 typedef struct {

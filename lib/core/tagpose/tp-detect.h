@@ -79,7 +79,7 @@ typedef struct {
   int redetect_interval;     /* with tracking: libapriltag searches at least every this many
                                 frames, >= 0 (1: every frame, 0: only when a tag is lost);
                                 default TP_DETECT_DEFAULT_REDETECT_INTERVAL */
-  gboolean fit_profile;      /* with correct_bloom, 8-bit frames without lens distortion: on
+  gboolean fit_profile;      /* with correct_bloom, 8- and 16-bit frames, with the lens: on
                                 frames where a tag clips with an edge near the pixel rows or
                                 columns (it crosses fewer than 16 px of them: 2° on 450 px
                                 tags), fit the frame's clipped edge profile with all its tags'
@@ -153,6 +153,8 @@ typedef struct {
                              modules; hamming and decision_margin are then that check's: bit
                              errors, and libapriltag's margin measure on the fitted quad without
                              sharpening, DN); FALSE: found by libapriltag's search */
+  gboolean profile_fitted; /* TRUE: the corners are the frame's clipped edge profile fit's
+                             (TpDetectorParams.fit_profile), else the edge fit's */
 } TpDetection;
 
 typedef struct _TpDetector TpDetector;
