@@ -172,58 +172,96 @@ PROFILE_TEST (test_optics_2, "x2, optics blur", 2.0, 2, 0.027, 0.03, 0.4, TRUE)
 PROFILE_TEST (test_optics_4, "x4, optics blur", 4.0, 2, 0.1, 0.2, 0.5, TRUE)
 PROFILE_TEST (test_unclipped, "x1", 1.0, 1, 0.08, 0.09, 0.6, FALSE)
 
+/* Renders the 3 head-on poses below at @exposure, turned @rz_deg about the axis, with noise
+ * seeds @seed + i, into 8-bit frames (@bits 0) or 16-bit ones of @bits, through @det, whose
+ * profile fit must have run when @fitted; the joint SQPnP pose's worst x/y and z errors (µm)
+ * into @worst_xy_um and @worst_z_um. */
+static void
+run_poses (TpDetector *det, const TpCamera *cam, const TpLut *lut, double exposure,
+    double rz_deg, int bits, guint32 seed, gboolean fitted, double *worst_xy_um,
+    double *worst_z_um)
+{
+  static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
+  GError *error = NULL;
+  guint16 *img = g_malloc (sizeof (guint16) * CROP_PX * CROP_PX);   /* or 8-bit pixels */
+  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
+
+  *worst_xy_um = *worst_z_um = 0.0;
+  for (int i = 0; i < 3; i++) {
+    TpPose truth;
+    TpRenderParams rp;
+    TpDetectorStats st;
+    TpJointParams jp;
+    TpJointPose out;
+    tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
+        TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, rz_deg, &truth);
+    tp_render_params_init (&rp);
+    rp.exposure = exposure;
+    rp.noise_sigma = 2.0;
+    rp.seed = seed + i;
+    if (bits == 0) {
+      assert_true (tp_render (lut, cam, &truth, &rp, (guint8 *) img, CROP_PX, &error));
+      assert_true (tp_detector_detect (det, (const guint8 *) img, CROP_PX, CROP_PX, CROP_PX,
+              dets, NULL, &error));
+    } else {
+      assert_true (tp_render_u16 (lut, cam, &truth, &rp, bits, img, 2 * CROP_PX, &error));
+      assert_true (tp_detector_detect_u16 (det, img, CROP_PX, CROP_PX, 2 * CROP_PX, bits, dets,
+              NULL, &error));
+    }
+    assert_int_equal (dets->len, 4);
+    tp_detector_get_stats (det, &st);
+    assert_int_equal (st.profile_fitted, fitted);
+    tp_joint_params_init (&jp);
+    assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, cam, lut, &jp,
+            (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
+    for (int a = 0; a < 2; a++)
+      *worst_xy_um = MAX (*worst_xy_um, 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
+    *worst_z_um = MAX (*worst_z_um, 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
+  }
+  g_array_unref (dets);
+  g_free (img);
+}
+
+/* A detector with the defaults but tracking off, @cam's lens and @fit_profile. Owned. */
+static TpDetector *
+new_detector (const TpCamera *cam, gboolean fit_profile)
+{
+  GError *error = NULL;
+  TpDetectorParams dp;
+  TpDetector *det;
+
+  tp_detector_params_init (&dp);
+  dp.tracking = FALSE;
+  dp.camera = cam;
+  dp.fit_profile = fit_profile;
+  det = tp_detector_new (&dp, &error);
+  g_assert_no_error (error);
+  return det;
+}
+
 /* Through the detector (TpDetectorParams.fit_profile, the default): the fit runs on clipped
  * frames whose tag edges cross fewer than 16 px of rows or columns (0° and 1°; 3°: 23.6 px)
  * and gives its corners to the joint solve; it does not run where nothing clips. */
 static void
 test_through_detector (void **state)
 {
-  static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
   /* limits ≤ 3× the worst measured, x/y and z µm (2026-12-25: 0.030 / 0.145, 0.0063 / 0.049,
    * 0.0060 / 0.086, 0.0085 / 0.094) */
   static const struct { double exposure, rz; gboolean fits; double max_xy, max_z; } cases[] = {
     { 2.0, 0.0, TRUE, 0.075, 0.4 }, { 1.0, 0.0, FALSE, 0.016, 0.15 },
     { 2.0, 1.0, TRUE, 0.015, 0.25 }, { 2.0, 3.0, FALSE, 0.021, 0.27 },
   };
-  GError *error = NULL;
+  TpDetectorParams dp;
   TpCamera cam;
   TpLut *lut = load_crop (&cam);
-  guint8 *img = g_malloc (CROP_PX * CROP_PX);
-  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
 
+  tp_detector_params_init (&dp);
+  assert_true (dp.fit_profile);   /* the default */
   for (guint c = 0; c < G_N_ELEMENTS (cases); c++) {
-    TpDetectorParams dp;
-    TpDetector *det;
-    double worst_xy = 0.0, worst_z = 0.0;
-
-    tp_detector_params_init (&dp);
-    dp.tracking = FALSE;
-    assert_true (dp.fit_profile);   /* the default */
-    det = tp_detector_new (&dp, &error);
-    g_assert_no_error (error);
-    for (int i = 0; i < 3; i++) {
-      TpPose truth;
-      TpRenderParams rp;
-      TpDetectorStats st;
-      TpJointParams jp;
-      TpJointPose out;
-      tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
-          TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, cases[c].rz, &truth);
-      tp_render_params_init (&rp);
-      rp.exposure = cases[c].exposure;
-      rp.noise_sigma = 2.0;
-      rp.seed = 300 + i;
-      assert_true (tp_render (lut, &cam, &truth, &rp, img, CROP_PX, &error));
-      assert_true (tp_detector_detect (det, img, CROP_PX, CROP_PX, CROP_PX, dets, NULL, &error));
-      tp_detector_get_stats (det, &st);
-      assert_int_equal (st.profile_fitted, cases[c].fits);
-      tp_joint_params_init (&jp);
-      assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, &cam, lut, &jp,
-              (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
-      for (int a = 0; a < 2; a++)
-        worst_xy = MAX (worst_xy, 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
-      worst_z = MAX (worst_z, 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
-    }
+    TpDetector *det = new_detector (NULL, TRUE);
+    double worst_xy, worst_z;
+    run_poses (det, &cam, lut, cases[c].exposure, cases[c].rz, 0, 300, cases[c].fits, &worst_xy,
+        &worst_z);
     print_message ("exposure x%g, rz %g°: fitted %d, worst x/y %.4f um, z %.3f um\n",
         cases[c].exposure, cases[c].rz, cases[c].fits, worst_xy, worst_z);
     if (worst_xy > cases[c].max_xy || worst_z > cases[c].max_z)
@@ -231,8 +269,6 @@ test_through_detector (void **state)
           cases[c].rz, worst_xy, cases[c].max_xy, worst_z, cases[c].max_z);
     tp_detector_free (det);
   }
-  g_array_unref (dets);
-  g_free (img);
   tp_lut_free (lut);
 }
 
@@ -367,52 +403,11 @@ static void
 check_against_edge_fit (const char *name, const TpCamera *cam, const TpLut *lut, int bits,
     guint32 seed, double max_xy_um, double max_z_um)
 {
-  static const double off[3][3] = { { 0.1, -0.13, 0.3 }, { 0.23, 0.05, 0.5 }, { -0.31, -0.27, 0.2 } };
-  GError *error = NULL;
-  guint16 *img = g_malloc (sizeof (guint16) * CROP_PX * CROP_PX);   /* or 8-bit pixels */
-  GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
-  double worst_xy[2] = { 0.0, 0.0 }, worst_z[2] = { 0.0, 0.0 };
+  double worst_xy[2], worst_z[2];
 
   for (int v = 0; v < 2; v++) {
-    TpDetectorParams dp;
-    TpDetector *det;
-    tp_detector_params_init (&dp);
-    dp.tracking = FALSE;
-    dp.camera = cam;
-    dp.fit_profile = v == 1;
-    det = tp_detector_new (&dp, &error);
-    g_assert_no_error (error);
-    for (int i = 0; i < 3; i++) {
-      TpPose truth;
-      TpRenderParams rp;
-      TpDetectorStats st;
-      TpJointParams jp;
-      TpJointPose out;
-      tp_pose_from_xyz_euler_deg (-1.85 + off[i][0], -1.85 + off[i][1],
-          TP_H811_HOME_DISTANCE_MM + off[i][2], 0, 0, 0, &truth);
-      tp_render_params_init (&rp);
-      rp.exposure = 2.0;
-      rp.noise_sigma = 2.0;
-      rp.seed = seed + i;
-      if (bits == 0) {
-        assert_true (tp_render (lut, cam, &truth, &rp, (guint8 *) img, CROP_PX, &error));
-        assert_true (tp_detector_detect (det, (const guint8 *) img, CROP_PX, CROP_PX, CROP_PX,
-                dets, NULL, &error));
-      } else {
-        assert_true (tp_render_u16 (lut, cam, &truth, &rp, bits, img, 2 * CROP_PX, &error));
-        assert_true (tp_detector_detect_u16 (det, img, CROP_PX, CROP_PX, 2 * CROP_PX, bits,
-                dets, NULL, &error));
-      }
-      assert_int_equal (dets->len, 4);
-      tp_detector_get_stats (det, &st);
-      assert_int_equal (st.profile_fitted, v == 1);
-      tp_joint_params_init (&jp);
-      assert_true (tp_pnp_solve_joint (TP_SOLVER_SQPNP, cam, lut, &jp,
-              (const TpDetection *) dets->data, (int) dets->len, &out, NULL, &error));
-      for (int a = 0; a < 2; a++)
-        worst_xy[v] = MAX (worst_xy[v], 1e3 * fabs (out.array_in_camera.t[a] - truth.t[a]));
-      worst_z[v] = MAX (worst_z[v], 1e3 * fabs (out.array_in_camera.t[2] - truth.t[2]));
-    }
+    TpDetector *det = new_detector (cam, v == 1);
+    run_poses (det, cam, lut, 2.0, 0.0, bits, seed, v == 1, &worst_xy[v], &worst_z[v]);
     tp_detector_free (det);
   }
   print_message ("%s: worst x/y %.4f um, z %.3f um (the edge fit alone %.4f, %.3f um)\n", name,
@@ -421,8 +416,6 @@ check_against_edge_fit (const char *name, const TpCamera *cam, const TpLut *lut,
     fail_msg ("%s: x/y %.4f um (limit %g), z %.3f um (limit %g)", name, worst_xy[1], max_xy_um,
         worst_z[1], max_z_um);
   assert_true (worst_z[0] > 4.0 * worst_z[1]);
-  g_array_unref (dets);
-  g_free (img);
 }
 
 /* The lens: a crop whose camera has strong radial and some tangential distortion (k1 −5, p1
