@@ -745,7 +745,8 @@ gst_tagpose_apriltag_detect_transform_frame_ip (GstVideoFilter * filter,
     else
       GST_ELEMENT_WARNING (self, STREAM, FAILED,
           ("Frames are over-exposed (%u of %u tags have clipped pixels at their edges): poses "
-              "are corrected, lower the exposure for less noise.", saturated,
+              "are corrected, lower the exposure for less noise (and where the light falls off "
+              "across the tags, which the correction does not cover).", saturated,
               self->detections->len),
           ("more than %.0f %% of the pixels within %d px of a tag's edges are at %u",
               100.0 * TP_DETECT_OVEREXPOSED_FRACTION, TP_DETECT_SATURATION_BAND_PX,

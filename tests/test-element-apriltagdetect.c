@@ -784,7 +784,8 @@ test_overexposed_axis_aligned (void **state)
       "exposure, or turn the array or the camera about the optical axis until every tag edge "
       "crosses 6 px or more of rows or columns (1 degree on 350 px tags; twice that when "
       "strongly over-exposed), or set fit-profile=true.", NULL, 1);
-  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, TRUE, "poses are corrected",
+  run_exposures (exposure, G_N_ELEMENTS (exposure), TRUE, 0.0, TRUE, "poses are corrected, "
+      "lower the exposure for less noise (and where the light falls off across the tags",
       "pixel rows or columns", 1);
 }
 
