@@ -162,7 +162,7 @@ check (const char *name, double exposure, int blur_cells, double max_corner_px,
  *   x1               0.042  0.054  0.26   (0.013 0.014 0.17)  no clipping: the fit is not for it
  * With the weight 10: 0.013 0.017 0.22, 0.037 0.051 0.44, 0.009 0.010 0.14, 0.039 0.079 0.19,
  * 0.027 0.031 0.23; 5 lowers the bias it puts on z (test-imaging's x2 square 0.53 → 0.40 µm;
- * without noise, its worst pose −0.32 → −0.15 µm) at some cost in x/y noise. */
+ * without noise, its worst pose −0.32 → −0.14 µm) at some cost in x/y noise. */
 #define PROFILE_TEST(fn, ...) static void fn (void **state) { check (__VA_ARGS__); }
 
 /* name, exposure, blur cells; limits: corner px, x/y µm, z µm; whether the frame clips */

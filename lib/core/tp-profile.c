@@ -16,7 +16,7 @@
  * their own phase grid) and the geometry would stay where it started. SMOOTH was set on three
  * head-on poses at ×2 and ×4 and held on three others (tests/test-profile.c), then lowered
  * from 10 to 5: it biases z (a stiff profile misplaces the clip's kink, the same on every
- * edge), −0.32 → −0.15 µm on the worst of test-imaging's head-on poses without noise, at some
+ * edge), −0.32 → −0.14 µm on the worst of test-imaging's head-on poses without noise, at some
  * cost in x/y noise; 3 raised x/y past 0.05 µm at ×4. Quartering instead of halving took 13
  * steps down to 8 and changed no figure of the tests by more than 5 %. The start's
  * profile is the best one at the start's geometry, and no step moves a corner by more than
