@@ -789,8 +789,8 @@ test_overexposed_axis_aligned (void **state)
       "pixel rows or columns", 1);
 }
 
-/* fit-profile (the default) on the paper's geometry square to the sensor at exposure ×2 (a 1600² crop,
- * 2 × 2 tags): the frame's profile fit gives the corners, so the warning is the plain
+/* fit-profile (the default) on the paper's geometry square to the sensor at exposure ×2 (a
+ * 1600² crop, 2 × 2 tags): the frame's profile fit gives the corners, so the warning is the plain
  * over-exposure one, and the corners are those of the truth to 0.05 px (the edge fit alone is
  * 0.1–0.2 px off there; tests/test-profile.c measures the poses). */
 static void

@@ -38,6 +38,23 @@ load_crop (TpCamera *cam)
   return lut;
 }
 
+/* A detector with the defaults but tracking off, @cam's lens and @fit_profile. Owned. */
+static TpDetector *
+new_detector (const TpCamera *cam, gboolean fit_profile)
+{
+  GError *error = NULL;
+  TpDetectorParams dp;
+  TpDetector *det;
+
+  tp_detector_params_init (&dp);
+  dp.tracking = FALSE;
+  dp.camera = cam;
+  dp.fit_profile = fit_profile;
+  det = tp_detector_new (&dp, &error);
+  g_assert_no_error (error);
+  return det;
+}
+
 typedef struct {
   double worst_corner_px[2];   /* [0]: the detector's, [1]: the fit's */
   double worst_xy_um[2], worst_z_um[2];
@@ -58,14 +75,8 @@ measure (double exposure, int blur_cells, Result *res)
   TpLut *lut = load_crop (&cam);
   guint8 *img = g_malloc (CROP_PX * CROP_PX);
   GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
-  TpDetectorParams dp;
-  TpDetector *det;
+  TpDetector *det = new_detector (NULL, FALSE);   /* the start: the edge fit's corners */
 
-  tp_detector_params_init (&dp);
-  dp.tracking = FALSE;
-  dp.fit_profile = FALSE;   /* the start: the edge fit's corners */
-  det = tp_detector_new (&dp, &error);
-  g_assert_no_error (error);
   memset (res, 0, sizeof *res);
   for (int i = 0; i < N_POSES; i++) {
     TpPose truth;
@@ -222,23 +233,6 @@ run_poses (TpDetector *det, const TpCamera *cam, const TpLut *lut, double exposu
   g_free (img);
 }
 
-/* A detector with the defaults but tracking off, @cam's lens and @fit_profile. Owned. */
-static TpDetector *
-new_detector (const TpCamera *cam, gboolean fit_profile)
-{
-  GError *error = NULL;
-  TpDetectorParams dp;
-  TpDetector *det;
-
-  tp_detector_params_init (&dp);
-  dp.tracking = FALSE;
-  dp.camera = cam;
-  dp.fit_profile = fit_profile;
-  det = tp_detector_new (&dp, &error);
-  g_assert_no_error (error);
-  return det;
-}
-
 /* Through the detector (TpDetectorParams.fit_profile, the default): the fit runs on clipped
  * frames whose tag edges cross fewer than 16 px of rows or columns (0° and 1°; 3°: 23.6 px)
  * and gives its corners to the joint solve; it does not run where nothing clips. */
@@ -287,16 +281,10 @@ test_one_tag (void **state)
   TpCamera cam;
   guint8 *img = g_malloc (320 * 240);
   GArray *dets = g_array_new (FALSE, FALSE, sizeof (TpDetection));
-  TpDetectorParams dp;
-  TpDetector *det;
+  TpDetector *det = new_detector (NULL, FALSE);   /* the start: the edge fit's corners */
 
   g_assert_no_error (error);
   tp_camera_init_pinhole (&cam, 320, 240, 600, 600, 159.5, 119.5);
-  tp_detector_params_init (&dp);
-  dp.tracking = FALSE;
-  dp.fit_profile = FALSE;   /* the start: the edge fit's corners */
-  det = tp_detector_new (&dp, &error);
-  g_assert_no_error (error);
   for (int v = 0; v < 2; v++) {
     double worst = 0.0, worst_start = 0.0;
     for (int i = 0; i < 3; i++) {
@@ -367,14 +355,8 @@ test_drawn_tag (void **state)
       img[y * size + x] = !inside || modules[my * w + mx] ? 255 : 0;
     }
   for (int v = 0; v < 2; v++) {
-    TpDetectorParams dp;
-    TpDetector *det;
+    TpDetector *det = new_detector (NULL, v == 1);
     TpDetectorStats st;
-    tp_detector_params_init (&dp);
-    dp.tracking = FALSE;
-    dp.fit_profile = v == 1;
-    det = tp_detector_new (&dp, &error);
-    g_assert_no_error (error);
     assert_true (tp_detector_detect (det, img, size, size, size, dets[v], NULL, &error));
     assert_int_equal (dets[v]->len, 1);
     tp_detector_get_stats (det, &st);

@@ -381,6 +381,21 @@ init_detection (TpDetection *out)
   out->profile_fitted = FALSE;
 }
 
+/* Gives @d the quad @corners with its homography and centre. FALSE (@d untouched) when the
+ * quad is degenerate. */
+static gboolean
+set_corners (TpDetection *d, const double corners[4][2])
+{
+  double H[9], centre[2];
+
+  if (!tp_quad_homography (corners, H) || !tp_quad_center (corners, centre))
+    return FALSE;
+  memcpy (d->corners, corners, sizeof d->corners);
+  memcpy (d->H, H, sizeof H);
+  memcpy (d->center, centre, sizeof centre);
+  return TRUE;
+}
+
 /* Copies @ad into @out, moving every coordinate by -0.5 px (libapriltag -> OpenCV). */
 static void
 convert_detection (const apriltag_detection_t *ad, TpDetection *out)
@@ -472,12 +487,8 @@ refine_detection (const TpDetector *det, const Frame *f, TpDetection *d)
     return;
   d->bloom_px = stats.bloom_px;
   d->bloom_sigma_px = stats.bloom_sigma_px;
-  double H[9], centre[2];
-  if (!tp_quad_homography (corners, H) || !tp_quad_center (corners, centre))
+  if (!set_corners (d, (const double (*)[2]) corners))
     return;
-  memcpy (d->corners, corners, sizeof corners);
-  memcpy (d->H, H, sizeof H);
-  memcpy (d->center, centre, sizeof centre);
   memcpy (d->edge_cov, stats.edge_cov, sizeof d->edge_cov);
   d->refined = TRUE;
 }
@@ -560,7 +571,7 @@ pool_bloom (const TpDetector *det, GArray *dets)
   }
   for (guint i = 0; i < n; i++) {
     TpDetection *d = &g_array_index (dets, TpDetection, i);
-    double corners[4][2], H[9], centre[2], here = isfinite (own[i]) ? own[i] : 0.0;
+    double corners[4][2], here = isfinite (own[i]) ? own[i] : 0.0;
 
     if (!d->refined)
       continue;
@@ -572,12 +583,8 @@ pool_bloom (const TpDetector *det, GArray *dets)
     }
     memcpy (corners, d->corners, sizeof corners);
     if (!tp_refine_move_edges (corners, det->params.camera, pooled[i] - here)
-        || !tp_quad_homography ((const double (*)[2]) corners, H)
-        || !tp_quad_center ((const double (*)[2]) corners, centre))
+        || !set_corners (d, (const double (*)[2]) corners))
       continue;
-    memcpy (d->corners, corners, sizeof corners);
-    memcpy (d->H, H, sizeof H);
-    memcpy (d->center, centre, sizeof centre);
     d->bloom_px = pooled[i];
   }
   g_free (own);
@@ -640,14 +647,8 @@ fit_profile (TpDetector *det, const Frame *f, GArray *dets)
     if (worst <= PROFILE_MAX_MOVE_PX) {
       for (guint k = 0; k < m; k++) {
         TpDetection *d = &g_array_index (dets, TpDetection, index[k]);
-        double H[9], centre[2];
-        if (!tp_quad_homography ((const double (*)[2]) tags[k].corners, H)
-            || !tp_quad_center ((const double (*)[2]) tags[k].corners, centre))
-          continue;
-        memcpy (d->corners, tags[k].corners, sizeof d->corners);
-        memcpy (d->H, H, sizeof H);
-        memcpy (d->center, centre, sizeof centre);
-        d->profile_fitted = TRUE;
+        if (set_corners (d, (const double (*)[2]) tags[k].corners))
+          d->profile_fitted = TRUE;
       }
       det->stats.profile_fitted = TRUE;
     }

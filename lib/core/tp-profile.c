@@ -48,6 +48,9 @@
 #define MAX_STEP_PX 0.25                         /* the longest corner step taken */
 #define STEP_PX 1e-3                             /* for the corners' finite differences */
 #define MIN_SAMPLES 16
+
+/* Tag @k's homography with its corners unmoved, within homographies()'s @Hs. */
+#define UNMOVED(Hs, k) ((Hs) + 9 * (9 * (k) + 8))
 #define MAX_RMS_SHARE 0.05                       /* of the pixels' span: the model holds */
 
 /* One pixel row or column across a boundary. */
@@ -226,7 +229,7 @@ phase_gap (const GArray *samples, const double *Hs)
 
   for (guint s = 0; s < samples->len; s++) {
     const Sample *sm = &g_array_index (samples, Sample, s);
-    const double x = sm->pol * crossing (Hs + 9 * (9 * sm->tag + 8), sm);
+    const double x = sm->pol * crossing (UNMOVED (Hs, sm->tag), sm);
     const int b = (int) floor ((x - floor (x)) * PHASE_BINS) % PHASE_BINS;
     count[sm->axis][b]++;
   }
@@ -298,7 +301,7 @@ band_solve (const double *a, int n, double *b)
 }
 
 /* The homographies of the @n tags at corners @theta (8 each) and with each corner coordinate
- * moved by STEP_PX: @Hs[9·(9k + p)], p = 8 unmoved. FALSE when one is degenerate. */
+ * moved by STEP_PX: @Hs[9·(9k + p)], p = 8 unmoved (UNMOVED). FALSE when one is degenerate. */
 static gboolean
 homographies (const double *theta, int n, double *Hs)
 {
@@ -336,7 +339,7 @@ residual_sum (const GArray *samples, const double *Hs, const double *E)
 
   for (guint s = 0; s < samples->len; s++) {
     const Sample *sm = &g_array_index (samples, Sample, s);
-    const double x = crossing (Hs + 81 * sm->tag + 72, sm);
+    const double x = crossing (UNMOVED (Hs, sm->tag), sm);
     const double *Ea = E + sm->axis * NB;
     for (int d = 0; d < N_PIX; d++) {
       double f;
@@ -346,6 +349,19 @@ residual_sum (const GArray *samples, const double *Hs, const double *E)
     }
   }
   return sum;
+}
+
+/* One pixel's share of the profile's normal equations: weights 1 − @f and @f on knots @kk and
+ * @kk + 1 into the band @npp of its axis, and @value times them into @rhs. */
+static inline void
+add_pixel (double *npp, double *rhs, int kk, double f, double value)
+{
+  rhs[kk] += (1.0 - f) * value;
+  rhs[kk + 1] += f * value;
+  npp[kk * (2 * BAND + 1) + BAND] += (1.0 - f) * (1.0 - f);
+  npp[(kk + 1) * (2 * BAND + 1) + BAND] += f * f;
+  npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;   /* (kk + 1, kk) */
+  npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;         /* (kk, kk + 1) */
 }
 
 /* The curvature penalty's normal equations, @smooth·DᵀD, added to the band @npp of one axis and,
@@ -376,17 +392,12 @@ profile_alone (const GArray *samples, const double *Hs, double smooth, double *b
   memset (E, 0, sizeof (double) * 2 * NB);
   for (guint s = 0; s < samples->len; s++) {
     const Sample *sm = &g_array_index (samples, Sample, s);
-    const double x = crossing (Hs + 9 * (9 * sm->tag + 8), sm);
+    const double x = crossing (UNMOVED (Hs, sm->tag), sm);
     double *npp = band + sm->axis * NB * (2 * BAND + 1), *rhs = E + sm->axis * NB;
     for (int d = 0; d < N_PIX; d++) {
       double f;
       const int kk = knot (sm->pol * (sm->i0 + d - x), &f);
-      rhs[kk] += (1.0 - f) * sm->v[d];
-      rhs[kk + 1] += f * sm->v[d];
-      npp[kk * (2 * BAND + 1) + BAND] += (1.0 - f) * (1.0 - f);
-      npp[(kk + 1) * (2 * BAND + 1) + BAND] += f * f;
-      npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;
-      npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;
+      add_pixel (npp, rhs, kk, f, sm->v[d]);
     }
   }
   for (int a = 0; a < 2; a++) {
@@ -475,10 +486,9 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
     gp0 = g_new (double, 2 * NB);
     theta1 = g_new (double, nt);
     E1 = g_new (double, 2 * NB);
-    Hs1 = g_new (double, 81 * n);
+    Hs1 = g_new (double, 9 * 9 * n);
     for (it = 0; it < MAX_ITERATIONS; it++) {
       double sum_sq = 0.0, cost, move = 0.0;
-      guint n_pix = 0;
       gboolean accepted = FALSE;
 
       memset (Ntt0, 0, sizeof (double) * (gsize) nt * nt);
@@ -488,8 +498,8 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
       memset (gp0, 0, sizeof (double) * 2 * NB);
       for (guint s = 0; s < samples->len; s++) {
         const Sample *sm = &g_array_index (samples, Sample, s);
-        const double *Hk = Hs + 81 * sm->tag;
-        const double x = crossing (Hk + 72, sm);
+        const double *Hk = Hs + 9 * 9 * sm->tag;   /* its 9 homographies */
+        const double x = crossing (UNMOVED (Hs, sm->tag), sm);
         double dx[8];
         double *ntt = Ntt0 + (gsize) (8 * sm->tag) * nt + 8 * sm->tag;
         /* knot-major while summing: a pixel's 8 terms share a cache line */
@@ -508,7 +518,6 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
           slope = (Ea[kk + 1] - Ea[kk]) / TP_PROFILE_KNOT_PX;
           r = sm->v[d] - m;
           sum_sq += r * r;
-          n_pix++;
           g = -slope * sm->pol;
           slope_sq += g * g;
           slope_r += g * r;
@@ -516,12 +525,7 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
             npt[(gsize) kk * nt + p] += g * dx[p] * (1.0 - f);
             npt[(gsize) (kk + 1) * nt + p] += g * dx[p] * f;
           }
-          gp0[sm->axis * NB + kk] += (1.0 - f) * r;
-          gp0[sm->axis * NB + kk + 1] += f * r;
-          npp[kk * (2 * BAND + 1) + BAND] += (1.0 - f) * (1.0 - f);
-          npp[(kk + 1) * (2 * BAND + 1) + BAND] += f * f;
-          npp[(kk + 1) * (2 * BAND + 1) + BAND - 1] += (1.0 - f) * f;   /* (kk + 1, kk) */
-          npp[kk * (2 * BAND + 1) + BAND + 1] += (1.0 - f) * f;         /* (kk, kk + 1) */
+          add_pixel (npp, gp0 + sm->axis * NB, kk, f, r);
         }
         for (int p = 0; p < 8; p++) {
           gt0[8 * sm->tag + p] += dx[p] * slope_r;
@@ -533,7 +537,6 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
         for (int q = 0; q < NB; q++)
           for (int i = 0; i < nt; i++)
             Ntp[(gsize) a * nt * NB + (gsize) i * NB + q] = Npt[(gsize) a * nt * NB + (gsize) q * nt + i];
-      rms = sqrt (sum_sq / MAX (n_pix, 1u));
       cost = sum_sq + penalty (E, smooth);
       /* The curvature penalty's share. */
       for (int a = 0; a < 2; a++)
@@ -630,18 +633,18 @@ tp_profile_fit (const void *data, int width, int height, int stride, int bits,
    * that differs from tag to tag, do not), and the fit must end below where the start's
    * corners with their best profile are (the continuation can lead elsewhere on a flat cost). */
   {
-    double start_cost, span = INFINITY;
+    double start_cost, fit_sum, span = INFINITY;
     memcpy (theta1, ideal0, sizeof (double) * nt);
     if (!homographies (theta1, n, Hs1) || !profile_alone (samples, Hs1, SMOOTH, Npp, E1))
       goto degenerate;
     start_cost = residual_sum (samples, Hs1, E1) + penalty (E1, SMOOTH);
-    rms = residual_sum (samples, Hs, E);
-    if (rms + penalty (E, SMOOTH) >= start_cost) {
+    fit_sum = residual_sum (samples, Hs, E);
+    if (fit_sum + penalty (E, SMOOTH) >= start_cost) {
       g_set_error (error, TAGPOSE_ERROR, TAGPOSE_ERROR_DEGENERATE,
           "profile fit: ended no better than its start");
       goto out;
     }
-    rms = sqrt (rms / ((double) samples->len * N_PIX));
+    rms = sqrt (fit_sum / ((double) samples->len * N_PIX));
     {
       double lo[2] = { INFINITY, INFINITY }, hi[2] = { -INFINITY, -INFINITY };
       for (guint s = 0; s < samples->len; s++) {
